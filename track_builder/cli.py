@@ -1,0 +1,36 @@
+"""``skeleton track build|info|export``: argument parsing (light to import) and dispatch."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_track_parser(sub) -> None:
+    """Register the ``track`` subcommand group on an argparse subparsers object."""
+    p = sub.add_parser("track", help="build, inspect and export tracks")
+    tsub = p.add_subparsers(dest="track_command", required=True)
+    b = tsub.add_parser("build", help="build (or load from cache) a track")
+    b.add_argument("track", help="shipped track name or path to a track spec (TOML)")
+    b.add_argument("--export", help="write the mesh to FILE (.stl .obj .ply .glb)")
+    b.add_argument("--preview", help="write a preview PNG")
+    b.add_argument("--json", action="store_true")
+    b.add_argument("--no-cache", action="store_true", help="rebuild even if cached")
+    b.set_defaults(func=_lazy("cmd_build"))
+    i = tsub.add_parser("info", help="print what a track spec holds")
+    i.add_argument("track")
+    i.add_argument("--json", action="store_true")
+    i.set_defaults(func=_lazy("cmd_info"))
+    e = tsub.add_parser("export", help="export the mesh to a file")
+    e.add_argument("track")
+    e.add_argument("file")
+    e.add_argument("--json", action="store_true")
+    e.set_defaults(func=_lazy("cmd_export"))
+
+
+def _lazy(name: str):
+    def handler(args: argparse.Namespace) -> int:
+        from . import commands
+
+        return getattr(commands, name)(args)
+
+    return handler
