@@ -1,0 +1,112 @@
+"""Sled parameters (chapter 4 of the thesis, with the project's named extensions).
+
+Every value is SI. ``SledParams.thesis()`` is the thesis set-up as published; the plain
+constructor gives the project's defaults, which differ only in the named extensions:
+separate front/rear cornering stiffness, a torsional frame stiffness on alpha and the
+effective runner steer angle that the frame deformation causes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, replace
+
+import numpy as np
+
+G = 9.81  # m/s^2, gravity along -Z of frame N
+
+
+@dataclass(frozen=True)
+class SledParams:
+    """Athlete + sled as one rigid body with four runner contacts.
+
+    mass : kg. height, width, depth : m, the cuboid (h along x', w along y', d along z').
+    a : half distance between the two contact points of one runner, m.
+    b : half distance between the runners, m.  c : runner midpoints below the centre of mass, m.
+    iyy_scale, ialpha_scale : the chapter-4 scalings of I_yy and I_alpha = s m (h^2 + d^2) / 12.
+    mu_front, mu_rear : Coulomb friction coefficients.
+    cs_front, cs_rear : cornering stiffness (lateral force per normal force per rad of slip);
+        the thesis uses 2.5 for both.  lateral_saturation : bound on |C_s delta| (thesis: 1).
+    cd : drag coefficient.  frontal_area : m^2 (None -> width * depth).  air_density : kg/m^3.
+    frame_stiffness, frame_damping : torsional stiffness (N m/rad) and damping (N m s/rad) of
+        the frame on alpha (extension; 0 in the thesis).
+    toe_per_alpha : effective runner steer angle per rad of alpha (extension: the bent runner
+        carving; front contacts steer +toe, rear -toe; 0 in the thesis).
+    m_alpha_max, m_hs_max : input limits, N m.
+    """
+
+    mass: float = 115.0
+    height: float = 1.73
+    width: float = 0.45
+    depth: float = 0.23
+    a: float = 0.175
+    b: float = 0.18
+    c: float = 0.125
+    iyy_scale: float = 0.675
+    ialpha_scale: float = 0.325
+    mu_front: float = 0.004
+    mu_rear: float = 0.012
+    cs_front: float = 1.5
+    cs_rear: float = 3.5
+    lateral_saturation: float = 1.0
+    cd: float = 0.38
+    frontal_area: float | None = None
+    air_density: float = 1.275
+    frame_stiffness: float = 2.0e4
+    frame_damping: float = 200.0
+    toe_per_alpha: float = 6.98
+    m_alpha_max: float = 100.0
+    m_hs_max: float = 10.0
+
+    def __post_init__(self) -> None:
+        positive = ("mass", "height", "width", "depth", "a", "b", "air_density",
+                    "m_alpha_max", "m_hs_max", "lateral_saturation")
+        nonneg = ("c", "iyy_scale", "ialpha_scale", "mu_front", "mu_rear", "cs_front",
+                  "cs_rear", "cd", "frame_stiffness", "frame_damping", "toe_per_alpha")
+        for name in positive:
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be > 0, got {v!r}")
+        for name in nonneg:
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be >= 0, got {v!r}")
+        if self.frontal_area is not None and not self.frontal_area > 0:
+            raise ValueError(f"frontal_area must be > 0, got {self.frontal_area!r}")
+
+    @classmethod
+    def thesis(cls, **overrides: float) -> SledParams:
+        """The thesis's chapter-4 set-up: C_s = 2.5 front and rear, no frame stiffness, no toe."""
+        base = dict(cs_front=2.5, cs_rear=2.5, frame_stiffness=0.0, frame_damping=0.0,
+                    toe_per_alpha=0.0)
+        base.update(overrides)
+        return cls(**base)
+
+    def with_(self, **changes: float) -> SledParams:
+        """A copy with some fields changed."""
+        return replace(self, **changes)
+
+    @property
+    def area(self) -> float:
+        """Frontal area A_F, m^2."""
+        return self.width * self.depth if self.frontal_area is None else self.frontal_area
+
+    @property
+    def inertia(self) -> np.ndarray:
+        """(3,) principal moments of inertia in frame B, kg m^2 (cuboid, chapter-4 scaling)."""
+        m, h, w, d = self.mass, self.height, self.width, self.depth
+        return np.array([m * (w * w + d * d) / 12.0,
+                         self.iyy_scale * m * (h * h + d * d) / 12.0,
+                         m * (h * h + w * w) / 12.0])
+
+    @property
+    def i_alpha(self) -> float:
+        """Inertia of the runner-angle coordinate alpha, kg m^2."""
+        m, h, d = self.mass, self.height, self.depth
+        return self.ialpha_scale * m * (h * h + d * d) / 12.0
+
+    def as_dict(self) -> dict[str, float | None]:
+        return asdict(self)
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
