@@ -1,3 +1,3 @@
-"""Track builder: track spec -> profile line -> cross-sections -> smooth surface -> triangle mesh."""
+"""Track builder: track spec -> profile line -> sections -> smooth surface -> triangle mesh."""
 
 __version__ = "0.1.0"
