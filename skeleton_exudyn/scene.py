@@ -2,12 +2,33 @@
 
 A scene is validated completely before anything runs: an unknown key, a wrong type or an
 out-of-range value raises :class:`SceneError` naming the file, the field and what was
-expected.
+expected. Layout (every table and key optional except ``scene.track``)::
+
+    [scene]   name, description, track (shipped name or path relative to the file), duration (s)
+    [sled]    preset = "project" | "thesis", then any SledParams field (SI units)
+    [start]   station (m), speed (m/s) or speed_kmh, lateral (m, + left), heading (rad, + left)
+    [solver]  backend, dt, rho_inf, contact, surface, contact_stiffness, contact_damping,
+              friction_lambda, newton_tol, max_iterations
+    [inputs]  mode = "script" | "autopilot" | "none"; m_alpha, m_hs = [[t, N m], ...] (sorted);
+              clip (bool, clip to the sled's limits); [inputs.autopilot] options, passed through
+    [stop]    at_finish (bool), max_gap (m: centre of mass farther from the ice = left track)
+    [output]  log (run-log path, relative to the working directory)
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import sys
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+from .errors import SceneError
+from .params import SledParams
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 
 @dataclass(frozen=True)
@@ -49,3 +70,249 @@ class SolverSpec:
     newton_tol: float = 1e-8
     max_iterations: int = 25
     extra: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class InputSpec:
+    """Steering inputs: mode "script" (timelines of (t s, N m) knots), "autopilot" or "none"."""
+
+    mode: str = "none"
+    m_alpha: tuple[tuple[float, float], ...] = ()
+    m_hs: tuple[tuple[float, float], ...] = ()
+    clip: bool = True
+    autopilot: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class StopSpec:
+    """Stop conditions besides the time limit: finish line, distance from the ice (m)."""
+
+    at_finish: bool = True
+    max_gap: float = 1.0
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A validated scene. ``path`` is the file it came from (None for scenes made in code)."""
+
+    track: str
+    name: str = "scene"
+    description: str = ""
+    duration: float = 120.0
+    params: SledParams = field(default_factory=SledParams)
+    start: StartSpec = field(default_factory=StartSpec)
+    solver: SolverSpec = field(default_factory=SolverSpec)
+    inputs: InputSpec = field(default_factory=InputSpec)
+    stop: StopSpec = field(default_factory=StopSpec)
+    log: str | None = None
+    path: Path | None = None
+    raw: dict = field(default_factory=dict)
+
+    def with_overrides(self, *, backend: str | None = None, duration: float | None = None,
+                       dt: float | None = None, contact: str | None = None) -> Scene:
+        """A copy with command-line overrides applied (validated like the file's values)."""
+        where = str(self.path or "<command line>")
+        solver = self.solver
+        if backend is not None:
+            _choice(where, "solver.backend", backend, BACKENDS)
+            solver = replace(solver, backend=backend)
+        if dt is not None:
+            solver = replace(solver, dt=_positive(where, "solver.dt", dt))
+        if contact is not None:
+            _choice(where, "solver.contact", contact, CONTACTS)
+            solver = replace(solver, contact=contact)
+        dur = self.duration if duration is None else _positive(where, "scene.duration", duration)
+        return replace(self, solver=solver, duration=dur)
+
+
+BACKENDS = ("exudyn", "reference")
+CONTACTS = ("compliant", "bilateral")
+SURFACES = ("smooth", "centroid")
+FRICTION_LAMBDA = ("last_step", "iterate")
+INPUT_MODES = ("script", "autopilot", "none")
+TABLES = {"scene", "sled", "start", "solver", "inputs", "stop", "output"}
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Read and validate a scene file; raise SceneError naming file and field on bad input."""
+    path = Path(path)
+    where = str(path)
+    if not path.is_file():
+        raise SceneError(where, "<file>", "an existing scene file (TOML)")
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise SceneError(where, "<file>", f"valid TOML ({e})") from e
+    return scene_from_dict(raw, where, base_dir=path.parent, path=path)
+
+
+def scene_from_dict(raw: dict[str, Any], where: str = "<scene>", *,
+                    base_dir: Path | None = None, path: Path | None = None) -> Scene:
+    """Validate a scene given as nested dictionaries (the parsed TOML)."""
+    _keys(where, "", raw, TABLES)
+    sc = _table(where, raw, "scene")
+    _keys(where, "scene", sc, {"name", "description", "track", "duration"})
+    if "track" not in sc:
+        raise SceneError(where, "scene.track", "a track name or path (required)")
+    track = _str(where, "scene.track", sc["track"])
+    if base_dir is not None and (track.endswith(".toml") or "/" in track):
+        track = str((base_dir / track).resolve())
+    name = _str(where, "scene.name", sc.get("name", path.stem if path else "scene"))
+    description = _str(where, "scene.description", sc.get("description", ""))
+    duration = _positive(where, "scene.duration", sc.get("duration", 120.0))
+
+    params = _sled(where, _table(where, raw, "sled"))
+    start = _start(where, _table(where, raw, "start"))
+    solver = _solver(where, _table(where, raw, "solver"))
+    inputs = _inputs(where, _table(where, raw, "inputs"))
+    st = _table(where, raw, "stop")
+    _keys(where, "stop", st, {"at_finish", "max_gap"})
+    stop = StopSpec(at_finish=_bool(where, "stop.at_finish", st.get("at_finish", True)),
+                    max_gap=_positive(where, "stop.max_gap", st.get("max_gap", 1.0)))
+    out = _table(where, raw, "output")
+    _keys(where, "output", out, {"log"})
+    log = _str(where, "output.log", out["log"]) if "log" in out else None
+    return Scene(track=track, name=name, description=description, duration=duration,
+                 params=params, start=start, solver=solver, inputs=inputs, stop=stop, log=log,
+                 path=path, raw=raw)
+
+
+def _sled(where: str, tab: dict[str, Any]) -> SledParams:
+    names = set(SledParams.field_names())
+    _keys(where, "sled", tab, names | {"preset"})
+    preset = tab.get("preset", "project")
+    _choice(where, "sled.preset", preset, ("project", "thesis"))
+    values: dict[str, float] = {}
+    for k, v in tab.items():
+        if k == "preset":
+            continue
+        values[k] = _number(where, f"sled.{k}", v)
+    try:
+        return SledParams.thesis(**values) if preset == "thesis" else SledParams(**values)
+    except ValueError as e:
+        fieldname = str(e).split(" ", 1)[0]
+        raise SceneError(where, f"sled.{fieldname}", str(e).split(" ", 1)[1]) from e
+
+
+def _start(where: str, tab: dict[str, Any]) -> StartSpec:
+    _keys(where, "start", tab, {"station", "speed", "speed_kmh", "lateral", "heading"})
+    if "speed" in tab and "speed_kmh" in tab:
+        raise SceneError(where, "start.speed_kmh", "either start.speed or start.speed_kmh, "
+                         "not both")
+    d = StartSpec()
+    speed = d.speed
+    if "speed" in tab:
+        speed = _positive(where, "start.speed", tab["speed"])
+    elif "speed_kmh" in tab:
+        speed = _positive(where, "start.speed_kmh", tab["speed_kmh"]) / 3.6
+    return StartSpec(station=_number(where, "start.station", tab.get("station", d.station)),
+                     speed=speed,
+                     lateral=_number(where, "start.lateral", tab.get("lateral", d.lateral)),
+                     heading=_number(where, "start.heading", tab.get("heading", d.heading)))
+
+
+def _solver(where: str, tab: dict[str, Any]) -> SolverSpec:
+    allowed = {f.name for f in fields(SolverSpec)} - {"extra"}
+    _keys(where, "solver", tab, allowed)
+    d = SolverSpec()
+    rho = _number(where, "solver.rho_inf", tab.get("rho_inf", d.rho_inf))
+    if not 0.0 <= rho <= 1.0:
+        raise SceneError(where, "solver.rho_inf", "a number in [0, 1]", rho)
+    iters = tab.get("max_iterations", d.max_iterations)
+    if isinstance(iters, bool) or not isinstance(iters, int) or iters < 1:
+        raise SceneError(where, "solver.max_iterations", "an integer >= 1", iters)
+    return SolverSpec(
+        backend=_choice(where, "solver.backend", tab.get("backend", d.backend), BACKENDS),
+        dt=_positive(where, "solver.dt", tab.get("dt", d.dt)),
+        rho_inf=rho,
+        contact=_choice(where, "solver.contact", tab.get("contact", d.contact), CONTACTS),
+        surface=_choice(where, "solver.surface", tab.get("surface", d.surface), SURFACES),
+        contact_stiffness=_positive(where, "solver.contact_stiffness",
+                                    tab.get("contact_stiffness", d.contact_stiffness)),
+        contact_damping=_nonneg(where, "solver.contact_damping",
+                                tab.get("contact_damping", d.contact_damping)),
+        friction_lambda=_choice(where, "solver.friction_lambda",
+                                tab.get("friction_lambda", d.friction_lambda), FRICTION_LAMBDA),
+        newton_tol=_positive(where, "solver.newton_tol", tab.get("newton_tol", d.newton_tol)),
+        max_iterations=iters,
+    )
+
+
+def _inputs(where: str, tab: dict[str, Any]) -> InputSpec:
+    _keys(where, "inputs", tab, {"mode", "m_alpha", "m_hs", "clip", "autopilot"})
+    has_script = "m_alpha" in tab or "m_hs" in tab
+    mode = _choice(where, "inputs.mode", tab.get("mode", "script" if has_script else "none"),
+                   INPUT_MODES)
+    timelines = {k: _timeline(where, f"inputs.{k}", tab.get(k, [])) for k in ("m_alpha", "m_hs")}
+    auto = tab.get("autopilot", {})
+    if not isinstance(auto, dict):
+        raise SceneError(where, "inputs.autopilot", "a table of autopilot options", auto)
+    return InputSpec(mode=mode, clip=_bool(where, "inputs.clip", tab.get("clip", True)),
+                     autopilot=dict(auto), **timelines)
+
+
+def _timeline(where: str, fieldname: str, v: Any) -> tuple[tuple[float, float], ...]:
+    if not isinstance(v, list):
+        raise SceneError(where, fieldname, "a list of [time s, value N m] pairs", v)
+    out = []
+    for j, pair in enumerate(v):
+        if not (isinstance(pair, list) and len(pair) == 2):
+            raise SceneError(where, f"{fieldname}[{j}]", "a [time s, value N m] pair", pair)
+        t = _nonneg(where, f"{fieldname}[{j}][0]", pair[0])
+        out.append((t, _number(where, f"{fieldname}[{j}][1]", pair[1])))
+        if j and out[j][0] < out[j - 1][0]:
+            raise SceneError(where, f"{fieldname}[{j}][0]",
+                             f"times sorted in increasing order (>= {out[j - 1][0]})", t)
+    return tuple(out)
+
+
+def _table(where: str, raw: dict[str, Any], name: str) -> dict[str, Any]:
+    tab = raw.get(name, {})
+    if not isinstance(tab, dict):
+        raise SceneError(where, name, "a table", tab)
+    return tab
+
+
+def _keys(where: str, prefix: str, tab: dict[str, Any], allowed: set[str]) -> None:
+    for k in tab:
+        if k not in allowed:
+            full = f"{prefix}.{k}" if prefix else k
+            raise SceneError(where, full, "one of " + ", ".join(sorted(allowed)) + " (unknown key)")
+
+
+def _number(where: str, fieldname: str, v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v or abs(v) == float("inf"):
+        raise SceneError(where, fieldname, "a finite number", v)
+    return float(v)
+
+
+def _positive(where: str, fieldname: str, v: Any) -> float:
+    x = _number(where, fieldname, v)
+    if x <= 0:
+        raise SceneError(where, fieldname, "a number > 0", v)
+    return x
+
+
+def _nonneg(where: str, fieldname: str, v: Any) -> float:
+    x = _number(where, fieldname, v)
+    if x < 0:
+        raise SceneError(where, fieldname, "a number >= 0", v)
+    return x
+
+
+def _str(where: str, fieldname: str, v: Any) -> str:
+    if not isinstance(v, str):
+        raise SceneError(where, fieldname, "a string", v)
+    return v
+
+
+def _bool(where: str, fieldname: str, v: Any) -> bool:
+    if not isinstance(v, bool):
+        raise SceneError(where, fieldname, "true or false", v)
+    return v
+
+
+def _choice(where: str, fieldname: str, v: Any, options: tuple[str, ...]) -> str:
+    if v not in options:
+        raise SceneError(where, fieldname, "one of " + ", ".join(repr(o) for o in options), v)
+    return v

@@ -1,0 +1,253 @@
+"""The headless run loop and ``skeleton run``.
+
+``run_scene`` loads the scene's track, builds the stepper of the chosen backend and the input
+source, and steps until the finish, the time limit or a physics stop, writing the run log as
+it goes. Play uses the same pieces (``make_stepper``, ``make_input``, ``RunSession``) so a
+played run and a scripted run of the same inputs write the same log.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import PhysicsError, SceneError
+from .inputs import InputSource, ScriptInput, Timeline, ZeroInput
+from .runlog import RunLogWriter
+from .scene import Scene, load_scene
+from .stepping import SledState, StepDiagnostics, Stepper
+
+
+def load_scene_track(scene: Scene, *, progress: bool = True):
+    """Load (build or read from cache) the scene's track; unknown tracks are a SceneError."""
+    from track_builder.track import load_track
+
+    where = str(scene.path or "<scene>")
+    try:
+        track = load_track(scene.track, progress=progress)
+    except FileNotFoundError as e:
+        raise SceneError(where, "scene.track", "a shipped track name or an existing track "
+                         "spec file", scene.track) from e
+    lo, hi = float(track.grid.s[0]), float(track.finish_station)
+    if not lo <= scene.start.station < hi:
+        raise SceneError(where, "start.station", f"a station on the track in [{lo:.1f}, "
+                         f"{hi:.1f}) m", scene.start.station)
+    return track
+
+
+def make_stepper(scene: Scene, track) -> Stepper:
+    """The stepper of ``scene.solver.backend`` for this track (both share one constructor)."""
+    if scene.solver.backend == "exudyn":
+        from .exudyn_backend import ExudynStepper as cls
+    else:
+        from .reference import ReferenceStepper as cls
+    mesh = track.mesh if scene.solver.surface == "centroid" else None
+    return cls(track.surface, scene.params, scene.start, scene.solver, mesh=mesh,
+               finish_station=track.finish_station)
+
+
+def make_input(scene: Scene, track, stepper: Stepper | None = None) -> InputSource:
+    """The input source the scene asks for (script timelines, autopilot or none)."""
+    spec = scene.inputs
+    if spec.mode == "script":
+        lim_a = scene.params.m_alpha_max if spec.clip else None
+        lim_h = scene.params.m_hs_max if spec.clip else None
+        return ScriptInput(Timeline(spec.m_alpha), Timeline(spec.m_hs), lim_a, lim_h)
+    if spec.mode == "autopilot":
+        from .autopilot import Autopilot
+
+        return Autopilot.from_options(track, scene.params, spec.autopilot, dt=scene.solver.dt)
+    return ZeroInput()
+
+
+def run_meta(scene: Scene, track, backend: str) -> dict[str, Any]:
+    """The run log's ``meta``: everything needed to know what was run."""
+    import exudyn
+    import numba
+
+    return {
+        "scene": scene.raw, "scene_path": str(scene.path) if scene.path else None,
+        "name": scene.name, "track": scene.track, "track_name": track.name,
+        "track_hash": track.spec_hash, "finish_station": track.finish_station,
+        "timing_points": [[n, float(s)] for n, s in track.timing_points],
+        "params": scene.params.as_dict(), "start": asdict(scene.start),
+        "solver": {k: v for k, v in asdict(scene.solver).items() if k != "extra"},
+        "backend": backend, "inputs": asdict(scene.inputs), "duration": scene.duration,
+        "versions": {"skeleton": _version(), "exudyn": exudyn.__version__,
+                     "numpy": np.__version__, "numba": numba.__version__,
+                     "python": platform.python_version()},
+    }
+
+
+def _version() -> str:
+    from . import __version__
+
+    return __version__
+
+
+@dataclass
+class RunSession:
+    """One run in progress: stepper + inputs + log, stepped by the caller (run loop or play).
+
+    ``advance()`` takes one step with the inputs of ``input_source`` (or the moments given),
+    records it and returns the stop reason when the run is over, else None.
+    """
+
+    stepper: Stepper
+    input_source: InputSource
+    writer: RunLogWriter
+    duration: float
+    finish_station: float | None
+    max_gap: float = 1.0
+    timing_points: tuple[tuple[str, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        self.state, self.diag = self.stepper.reset()
+        self.writer.append(self.state, self.diag, 0.0, 0.0)
+        self.stop_reason: str | None = None
+        self.stop_message = ""
+        self.step_wall = 0.0
+        self.steps = 0
+        self.max_speed = float(np.linalg.norm(self.state.vel))
+
+    @property
+    def t(self) -> float:
+        return self.state.t
+
+    def advance(self, moments: tuple[float, float] | None = None) -> str | None:
+        """One step; returns the stop reason if the run ended with it."""
+        if self.stop_reason is not None:
+            return self.stop_reason
+        ma, mh = moments if moments is not None else self.input_source(self.state.t,
+                                                                       self.state, self.diag)
+        t0 = time.perf_counter()
+        try:
+            state, diag = self.stepper.step(ma, mh)
+        except PhysicsError as e:
+            self.step_wall += time.perf_counter() - t0
+            return self._stop(e.reason, str(e))
+        self.step_wall += time.perf_counter() - t0
+        self.state, self.diag = state, diag
+        self.steps += 1
+        self.writer.append(state, diag, ma, mh)
+        self.max_speed = max(self.max_speed, float(np.linalg.norm(state.vel)))
+        if self.finish_station is not None and diag.s >= self.finish_station:
+            return self._stop("finish", f"crossed the finish at s = {self.finish_station:.1f} m")
+        gap = float(np.min(np.abs(diag.gap))) if len(diag.gap) else 0.0
+        if gap > self.max_gap:
+            return self._stop("left_track", f"all runners {gap:.2f} m from the ice")
+        if state.t >= self.duration - 1e-9:
+            return self._stop("time_limit", f"reached the time limit {self.duration:g} s")
+        return None
+
+    def _stop(self, reason: str, message: str) -> str:
+        self.stop_reason, self.stop_message = reason, message
+        return reason
+
+    def interrupt(self) -> None:
+        """Mark the run as interrupted (Ctrl-C, window closed, quit key)."""
+        if self.stop_reason is None:
+            self._stop("interrupted", "interrupted by the user")
+
+    def close(self, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Write the final log with the result and return the result dictionary."""
+        from .telemetry import crossings
+
+        arrays = self.writer.arrays()
+        sim_time = float(self.state.t - arrays["t"][0])
+        result = {
+            "finished": self.stop_reason == "finish",
+            "stop_reason": self.stop_reason or "interrupted",
+            "stop_message": self.stop_message,
+            "sim_time": sim_time,
+            "wall_time": self.step_wall,
+            "steps": self.steps,
+            "realtime_factor": sim_time / self.step_wall if self.step_wall > 0 else math.inf,
+            "max_speed": self.max_speed,
+            "final_s": float(self.diag.s),
+            "final_t": float(self.state.t),
+            "splits": {k: v for k, v in crossings(arrays, self.timing_points).items()
+                       if v is not None},
+            "mean_iterations": float(np.mean(arrays["iterations"][1:])) if self.steps else 0.0,
+            "log": str(self.writer.path),
+        }
+        result.update(extra or {})
+        self.writer.close(result)
+        return result
+
+
+def run_scene(scene: Scene, *, out: str | Path | None = None, progress: bool = True,
+              input_source: InputSource | None = None, track=None) -> dict[str, Any]:
+    """Run a scene headless to its end; return the result dictionary (also in the log)."""
+    track = track if track is not None else load_scene_track(scene, progress=progress)
+    stepper = make_stepper(scene, track)
+    source = input_source if input_source is not None else make_input(scene, track, stepper)
+    path = Path(out or scene.log or f"runs/{scene.name}_{scene.solver.backend}.npz")
+    writer = RunLogWriter(path, run_meta(scene, track, stepper.backend))
+    session = RunSession(stepper, source, writer, scene.duration,
+                         track.finish_station if scene.stop.at_finish else None,
+                         scene.stop.max_gap, tuple(track.timing_points))
+    bar = _progress(scene, track, progress)
+    try:
+        while session.advance() is None:
+            if bar is not None and session.steps % 25 == 0:
+                bar.n = round(session.diag.s - scene.start.station, 1)
+                bar.set_postfix(t=f"{session.t:.1f}s",
+                                v=f"{3.6 * float(np.linalg.norm(session.state.vel)):.0f}km/h",
+                                refresh=False)
+                bar.refresh()
+    except KeyboardInterrupt:
+        session.interrupt()
+    finally:
+        if bar is not None:
+            bar.close()
+        result = session.close({"backend": stepper.backend, "contact": scene.solver.contact,
+                                "dt": scene.solver.dt, "scene": scene.name})
+    return result
+
+
+def _progress(scene: Scene, track, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    total = round(track.finish_station - scene.start.station, 1)
+    return tqdm(total=total, unit="m", desc=f"{scene.name} [{scene.solver.backend}]",
+                file=sys.stderr, leave=False, dynamic_ncols=True)
+
+
+def cmd_run(args) -> int:
+    """``skeleton run SCENE [--backend] [--duration] [--dt] [--contact] [--out] [--json]``."""
+    scene = load_scene(args.scene).with_overrides(backend=args.backend, duration=args.duration,
+                                                  dt=args.dt, contact=args.contact)
+    result = run_scene(scene, out=args.out, progress=not (args.quiet or args.json))
+    if args.json:
+        print(json.dumps(result, default=float))
+    else:
+        _print_result(result)
+    return 0
+
+
+def _print_result(r: dict[str, Any]) -> None:
+    out = sys.stderr
+    print(f"{r['scene']}: {r['stop_reason']} after {r['sim_time']:.2f} s simulated "
+          f"({r['steps']} steps, {r['wall_time']:.2f} s stepping, "
+          f"realtime x{r['realtime_factor']:.1f})", file=out)
+    print(f"  {r['stop_message']}", file=out)
+    print(f"  top speed {3.6 * r['max_speed']:.1f} km/h, final station {r['final_s']:.1f} m, "
+          f"mean Newton iterations {r['mean_iterations']:.2f}", file=out)
+    for name, t in r["splits"].items():
+        print(f"  {name:>12s}  {t:8.3f} s", file=out)
+    print(f"  log: {r['log']}", file=out)
+
+
+__all__ = ["RunSession", "load_scene_track", "make_input", "make_stepper", "run_scene",
+           "cmd_run", "SledState", "StepDiagnostics"]
