@@ -1,0 +1,245 @@
+"""Steering devices for interactive play: a game controller and the keyboard (chapter 4.1).
+
+Both turn a normalised stick position in [-1, 1] into the two steering moments through one
+:class:`StickMapping` each (dead zone, then a signed scale in N m): joystick 1's x-axis drives
+``M_alpha`` (shoulder/knee), joystick 2's x-axis ``M_HS`` (head). The default scales are
+negative so that a stick pushed right steers right: a positive ``M_HS`` yaws left (DESIGN
+conventions), and a positive ``M_alpha`` unloads the left-front and right-rear runner ends
+(Fig. 3.4), which with the higher rear friction also yaws the sled left.
+
+Devices are event driven: the play loop hands every pygame event to ``handle_event`` and then
+calls the device as an :class:`skeleton_exudyn.inputs.InputSource` once per physics step.
+pygame is imported here and in the play/render modules only, never by the physics.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, fields
+from typing import Any
+
+import pygame
+
+from .errors import SceneError
+from .inputs import clip
+from .stepping import SledState, StepDiagnostics
+
+
+@dataclass(frozen=True)
+class StickMapping:
+    """Normalised stick position -> moment, N m.
+
+    dead_zone : |x| below it gives 0; above it the output rises linearly from 0, so there is
+        no jump at the edge of the dead zone.  scale : N m at |x| = 1, signed.
+    """
+
+    dead_zone: float = 0.08
+    scale: float = -100.0
+
+    def __call__(self, x: float) -> float:
+        x = min(max(float(x), -1.0), 1.0)
+        ax = abs(x)
+        if ax <= self.dead_zone:
+            return 0.0
+        return math.copysign((ax - self.dead_zone) / (1.0 - self.dead_zone), x) * self.scale
+
+
+@dataclass(frozen=True)
+class DeviceConfig:
+    """Controller and keyboard settings (scene table ``[controller]``).
+
+    axis_alpha, axis_hs : joystick axis indices of joystick 1 x and joystick 2 x (SDL's
+        layout of an Xbox pad: 0 = left stick x, 3 = right stick x).
+    dead_zone : of both sticks, fraction of full travel.
+    scale_alpha, scale_hs : N m at full stick travel, signed (see module docstring).
+    key_ramp : keyboard ramp time from centre to full travel (and back on release), s.
+    """
+
+    axis_alpha: int = 0
+    axis_hs: int = 3
+    dead_zone: float = 0.08
+    scale_alpha: float = -100.0
+    scale_hs: float = -10.0
+    key_ramp: float = 0.4
+
+    def __post_init__(self) -> None:
+        for name in ("axis_alpha", "axis_hs"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
+        if not (0.0 <= self.dead_zone < 1.0):
+            raise ValueError(f"dead_zone must be in [0, 1), got {self.dead_zone!r}")
+        for name in ("scale_alpha", "scale_hs"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")
+        if not (math.isfinite(self.key_ramp) and self.key_ramp >= 0.0):
+            raise ValueError(f"key_ramp must be >= 0, got {self.key_ramp!r}")
+
+    @property
+    def alpha(self) -> StickMapping:
+        return StickMapping(self.dead_zone, self.scale_alpha)
+
+    @property
+    def hs(self) -> StickMapping:
+        return StickMapping(self.dead_zone, self.scale_hs)
+
+    @classmethod
+    def from_mapping(cls, table: Mapping[str, Any], file: str = "<scene>",
+                     prefix: str = "controller") -> DeviceConfig:
+        """Build from a scene table; raise :class:`SceneError` naming file and field."""
+        known = {f.name: f.type for f in fields(cls)}
+        kwargs: dict[str, Any] = {}
+        for key, value in table.items():
+            field_name = f"{prefix}.{key}"
+            if key not in known:
+                raise SceneError(file, field_name, f"one of {sorted(known)}", key)
+            if key.startswith("axis"):
+                if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                    raise SceneError(file, field_name, "an integer axis index >= 0", value)
+            elif not isinstance(value, (int, float)) or isinstance(value, bool):
+                raise SceneError(file, field_name, "a number", value)
+            kwargs[key] = value
+        try:
+            return cls(**kwargs)
+        except ValueError as e:
+            name = str(e).split(" ", 1)[0]
+            raise SceneError(file, f"{prefix}.{name}", str(e).split(" ", 1)[1],
+                             kwargs.get(name)) from None
+
+
+def _limited(m_alpha: float, m_hs: float, m_alpha_max: float, m_hs_max: float
+             ) -> tuple[float, float]:
+    return clip(m_alpha, m_alpha_max), clip(m_hs, m_hs_max)
+
+
+class GameController:
+    """Two-stick game controller via ``pygame.joystick``, with hot-plug.
+
+    Axis values come from ``JOYAXISMOTION`` events of the connected joystick (polled once when
+    it connects). ``JOYDEVICEREMOVED`` of that joystick sets both moments to zero and the run
+    goes on; the next ``JOYDEVICEADDED`` opens the new device and steering resumes.
+    ``open_joystick(device_index)`` returns an object with ``get_instance_id()``,
+    ``get_numaxes()`` and ``get_axis(i)`` (``pygame.joystick.Joystick`` by default).
+    """
+
+    def __init__(self, config: DeviceConfig | None = None, m_alpha_max: float = 100.0,
+                 m_hs_max: float = 10.0,
+                 open_joystick: Callable[[int], Any] | None = None) -> None:
+        self.config = config or DeviceConfig()
+        self.m_alpha_max, self.m_hs_max = m_alpha_max, m_hs_max
+        self._open = open_joystick or pygame.joystick.Joystick
+        self.joystick: Any = None
+        self.axes: dict[int, float] = {}
+        self.unplug_count = 0
+
+    @property
+    def connected(self) -> bool:
+        return self.joystick is not None
+
+    @property
+    def name(self) -> str:
+        if self.joystick is None:
+            return "controller (unplugged)"
+        get_name = getattr(self.joystick, "get_name", None)
+        return f"controller {get_name() if get_name else ''}".strip()
+
+    def connect(self, device_index: int) -> None:
+        """Open joystick ``device_index`` and read its current axis positions."""
+        joy = self._open(device_index)
+        if hasattr(joy, "init"):
+            joy.init()
+        self.joystick = joy
+        self.axes = {i: float(joy.get_axis(i)) for i in range(joy.get_numaxes())}
+
+    def disconnect(self) -> None:
+        self.joystick = None
+        self.axes = {}
+        self.unplug_count += 1
+
+    def handle_event(self, event: pygame.event.Event) -> None:
+        """Follow hot-plug and axis events."""
+        if event.type == pygame.JOYDEVICEADDED:
+            if self.joystick is None:
+                self.connect(event.device_index)
+        elif event.type == pygame.JOYDEVICEREMOVED:
+            if self.joystick is not None and event.instance_id == self.joystick.get_instance_id():
+                self.disconnect()
+        elif event.type == pygame.JOYAXISMOTION:
+            if self.joystick is not None and event.instance_id == self.joystick.get_instance_id():
+                self.axes[event.axis] = float(event.value)
+
+    def sticks(self) -> tuple[float, float]:
+        """Normalised x positions of joystick 1 and joystick 2 (0 when unplugged)."""
+        return (self.axes.get(self.config.axis_alpha, 0.0),
+                self.axes.get(self.config.axis_hs, 0.0))
+
+    def __call__(self, t: float, state: SledState, diag: StepDiagnostics) -> tuple[float, float]:
+        if self.joystick is None:
+            return 0.0, 0.0
+        x1, x2 = self.sticks()
+        return _limited(self.config.alpha(x1), self.config.hs(x2), self.m_alpha_max,
+                        self.m_hs_max)
+
+
+# key -> (channel, direction): channel 0 = joystick 1 (M_alpha), 1 = joystick 2 (M_HS)
+KEYMAP: dict[int, tuple[int, int]] = {
+    pygame.K_LEFT: (0, -1), pygame.K_RIGHT: (0, 1),
+    pygame.K_a: (1, -1), pygame.K_d: (1, 1),
+}
+
+
+class KeyboardInput:
+    """Keyboard steering: Left/Right arrows act as joystick 1, A/D as joystick 2.
+
+    A held key moves the virtual stick towards full travel at ``1 / key_ramp`` per second of
+    simulated time, a released one moves it back to the centre at the same rate, so the
+    moments ramp instead of jumping; both keys of a pair held cancel. The stick positions go
+    through the same :class:`StickMapping` as the controller's.
+    """
+
+    def __init__(self, config: DeviceConfig | None = None, m_alpha_max: float = 100.0,
+                 m_hs_max: float = 10.0) -> None:
+        self.config = config or DeviceConfig()
+        self.m_alpha_max, self.m_hs_max = m_alpha_max, m_hs_max
+        self.held: set[int] = set()
+        self.stick = [0.0, 0.0]
+        self._t_last: float | None = None
+
+    name = "keyboard"
+
+    def handle_event(self, event: pygame.event.Event) -> None:
+        if event.type == pygame.KEYDOWN and event.key in KEYMAP:
+            self.held.add(event.key)
+        elif event.type == pygame.KEYUP:
+            self.held.discard(event.key)
+
+    def reset(self) -> None:
+        """Centre both sticks (restart of a run)."""
+        self.stick = [0.0, 0.0]
+        self._t_last = None
+
+    def targets(self) -> tuple[float, float]:
+        """Stick positions the held keys ask for, each in {-1, 0, 1}."""
+        target = [0.0, 0.0]
+        for key in self.held:
+            channel, direction = KEYMAP[key]
+            target[channel] += direction
+        return target[0], target[1]
+
+    def __call__(self, t: float, state: SledState, diag: StepDiagnostics) -> tuple[float, float]:
+        elapsed = 0.0 if self._t_last is None else max(t - self._t_last, 0.0)
+        self._t_last = t
+        ramp = self.config.key_ramp
+        max_move = math.inf if ramp == 0.0 else elapsed / ramp
+        for channel, target in enumerate(self.targets()):
+            x = self.stick[channel]
+            self.stick[channel] = x + min(max(target - x, -max_move), max_move)
+        return _limited(self.config.alpha(self.stick[0]), self.config.hs(self.stick[1]),
+                        self.m_alpha_max, self.m_hs_max)
+
+
+def init_joysticks() -> int:
+    """Initialise pygame's joystick module; return the number of joysticks present."""
+    pygame.joystick.init()
+    return pygame.joystick.get_count()
