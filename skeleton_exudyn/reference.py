@@ -1,0 +1,312 @@
+"""The hand-written reference solver: generalized-alpha on the DAE 3.16 (thesis section 3.5.1).
+
+The integrator :class:`GeneralizedAlpha` solves, per step, the weighted residual 3.19 for
+the unknowns ``(x_ddot_{n+1}, lambda_{n+1})`` with the Newmark expansions 3.17/3.18 giving
+``x_{n+1}`` and ``x_dot_{n+1}``; after every Newton update the positions are corrected onto
+``C(x) = 0`` by Gauss-Newton and the velocities onto ``C_x x_dot = 0`` in one step, both
+with the Moore-Penrose pseudo-inverse ``C_x^+ = C_x^T (C_x C_x^T)^-1`` (full row rank).
+
+Parameters from ``rho_inf`` (Chung & Hulbert 1993, eqs. 25, 17, 20):
+``alpha_m = (2 rho - 1) / (rho + 1)``, ``alpha_f = rho / (rho + 1)``,
+``gamma = 1/2 - alpha_m + alpha_f``, ``beta = (1 - alpha_m + alpha_f)^2 / 4``.
+Sign convention: the paper weights ``a_{n+1-alpha_m} = (1 - alpha_m) a_{n+1} + alpha_m a_n``
+and ``F_{n+1-alpha_f}`` alike, which is exactly how eq. 3.19 weights ``M x_ddot`` (by
+alpha_m) and the forces, constraint forces and convective terms (by alpha_f); so the
+paper's alpha_m, alpha_f enter 3.19 unchanged (rho_inf = 0: alpha_m = -1, alpha_f = 0,
+gamma = 3/2, beta = 1; rho_inf = 1: the trapezoidal rule).
+
+Newton iteration matrix: the one of step 5 of 3.5.1 plus the force Jacobians through the
+Newmark expansions, ``(1 - alpha_f)(-f_x beta dt^2 - f_x_dot gamma dt)`` in the upper left
+block (without them a compliant contact of 2.8e5 N/m makes the iteration diverge at
+dt = 0.01). Geometric stiffness of the constraint forces is left out (quasi-Newton).
+
+Accuracy: the algorithmic accelerations of generalized-alpha lag the true ones,
+``x_ddot_{n+1} ~ x_ddot(t_{n+1} + (alpha_m - alpha_f) dt)`` (one whole step at rho_inf = 0).
+3.19 multiplies them with ``M_{n+1}`` and ``M_n``, so when M depends on the configuration
+(the Euler-parameter block of the sled) the residual carries an O(dt) error and rotations
+converge with first order only; a constant M (pendulum in Cartesian coordinates, the
+translations) keeps second order. ``weighting="consistent"`` evaluates M and C_x at the
+instant the forces are weighted to and is second order throughout; the thesis form stays the
+default because it is the algorithm being reproduced.
+
+Convergence test (tolerance 1e-12, k_max = 20 as in the thesis), scaled: each block of the
+residual (force rows, constraint rows) is divided by the size of the terms it sums, the
+largest row of ``|M| |x_ddot| + |C_x^T - W| |lambda| + |f|`` (and of the step-n terms; for
+the constraint rows ``|C_x| |x_ddot| + |convective|``), so the test is
+``max |r| <= tol * (size of what was summed)``: unit-free, and 1e-12 stays about 5000 times
+above the rounding floor of the sum whatever the force scale (1 N or 10 kN).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from .errors import SolverFailure
+
+TOLERANCE = 1e-12
+MAX_ITERATIONS = 20
+WEIGHTINGS = ("thesis", "consistent")
+
+
+@dataclass(frozen=True)
+class AlphaParameters:
+    """Generalized-alpha parameters in the Chung-Hulbert convention (see module docstring)."""
+
+    alpha_m: float
+    alpha_f: float
+    beta: float
+    gamma: float
+
+    @classmethod
+    def from_rho_inf(cls, rho_inf: float) -> AlphaParameters:
+        """Parameters for spectral radius ``rho_inf`` in [0, 1] (eqs. 25, 17, 20)."""
+        rho = float(rho_inf)
+        if not 0.0 <= rho <= 1.0:
+            raise ValueError(f"rho_inf must be in [0, 1], got {rho_inf!r}")
+        am = (2.0 * rho - 1.0) / (rho + 1.0)
+        af = rho / (rho + 1.0)
+        return cls(am, af, 0.25 * (1.0 - am + af) ** 2, 0.5 - am + af)
+
+
+@dataclass
+class Evaluation:
+    """Everything the integrator needs at one (t, x, x_dot, lambda); n coordinates, m constraints.
+
+    mass : (n, n).  force : (n,) generalized forces without the lambda-linear ones (applied
+    forces plus quadratic velocity terms).  force_x, force_xd : (n, n) their Jacobians.
+    c_x : (m, n) constraint Jacobian.  convective : (m,) ``(C_x x_dot)_x x_dot``.
+    w : (n, m) the thesis's W: forces linear in lambda are ``W lambda``, with the sign rule of
+    step 2 already applied for the lambda given.
+    """
+
+    mass: np.ndarray
+    force: np.ndarray
+    force_x: np.ndarray
+    force_xd: np.ndarray
+    c_x: np.ndarray
+    convective: np.ndarray
+    w: np.ndarray
+
+
+@runtime_checkable
+class DAEModel(Protocol):
+    """A constrained mechanical system ``M x_ddot + (C_x^T - W) lambda = f``, ``C(x) = 0``."""
+
+    n_coords: int
+    n_constraints: int
+
+    def constraints(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """C (m,) and C_x (m, n) at positions x (n,)."""
+        ...
+
+    def evaluate(self, t: float, x: np.ndarray, xd: np.ndarray,
+                 lam: np.ndarray) -> Evaluation:
+        """All terms of 3.16 at time t (s)."""
+        ...
+
+
+@dataclass
+class StepReport:
+    """What one step of the integrator did.
+
+    iterations : Newton corrections (step 5 of 3.5.1) before the residual met the tolerance.
+    residual : final scaled residual (see module docstring).
+    projections : Gauss-Newton position corrections in the accepted iterate.
+    """
+
+    iterations: int
+    residual: float
+    projections: int
+
+
+class GeneralizedAlpha:
+    """Generalized-alpha time stepping of a :class:`DAEModel` exactly as thesis 3.5.1.
+
+    State after :meth:`initialize` / :meth:`step`: ``t`` (s), ``x``, ``xd``, ``xdd`` (n,),
+    ``lam`` (m,). ``position_tol`` is the bound on max |C| of the Gauss-Newton correction
+    (units of C). ``weighting``: "thesis" weights ``M x_ddot`` and ``C_x x_ddot`` as 3.19
+    (``(1 - alpha_m) M_{n+1} x_ddot_{n+1} + alpha_m M_n x_ddot_n``); "consistent" weights the
+    accelerations alone and evaluates M and C_x at the force instant,
+    ``((1 - alpha_f) M_{n+1} + alpha_f M_n)((1 - alpha_m) x_ddot_{n+1} + alpha_m x_ddot_n)``.
+    Both are the same for a constant M; for a configuration-dependent M (Euler parameters)
+    only "consistent" keeps second order when rho_inf < 1 (module docstring).
+    """
+
+    def __init__(self, model: DAEModel, dt: float, rho_inf: float = 0.0, *,
+                 tol: float = TOLERANCE, max_iterations: int = MAX_ITERATIONS,
+                 position_tol: float = 1e-12, max_projections: int = 12,
+                 weighting: str = "thesis") -> None:
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be > 0, got {dt!r}")
+        if not tol > 0:
+            raise ValueError(f"tol must be > 0, got {tol!r}")
+        if max_iterations < 1:
+            raise ValueError(f"max_iterations must be >= 1, got {max_iterations!r}")
+        if weighting not in WEIGHTINGS:
+            raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
+        self.model, self.dt, self.weighting = model, float(dt), weighting
+        self.params = AlphaParameters.from_rho_inf(rho_inf)
+        self.tol, self.max_iterations = float(tol), int(max_iterations)
+        self.position_tol, self.max_projections = float(position_tol), int(max_projections)
+        self.n, self.m = int(model.n_coords), int(model.n_constraints)
+        self.t = 0.0
+        self.x = self.xd = self.xdd = np.zeros(self.n)
+        self.lam = np.zeros(self.m)
+
+    # -- constraint corrections (step 3) ------------------------------------------------
+    def project_positions(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        """Gauss-Newton onto C(x) = 0: returns corrected x, C_x there, corrections made."""
+        if self.m == 0:
+            return x, np.zeros((0, self.n)), 0
+        for i in range(self.max_projections + 1):
+            c, cx = self.model.constraints(x)
+            if not np.all(np.isfinite(c)):
+                raise SolverFailure("constraint value is not finite", self.t)
+            if np.max(np.abs(c)) <= self.position_tol:
+                return x, cx, i
+            if i == self.max_projections:
+                break
+            x = x - cx.T @ _solve(cx @ cx.T, c, self.t)
+        raise SolverFailure(f"position correction left max |C| = {np.max(np.abs(c)):.3g} after "
+                            f"{self.max_projections} Gauss-Newton iterations", self.t)
+
+    def project_velocities(self, xd: np.ndarray, cx: np.ndarray) -> np.ndarray:
+        """One-step correction onto C_x x_dot = 0 with the pseudo-inverse of C_x."""
+        if self.m == 0:
+            return xd
+        return xd - cx.T @ _solve(cx @ cx.T, cx @ xd, self.t)
+
+    # -- start (eq. 3.16) ---------------------------------------------------------------
+    def initialize(self, t0: float, x0: np.ndarray, xd0: np.ndarray,
+                   lam_guess: np.ndarray | None = None) -> Evaluation:
+        """Correct (x0, xd0) onto the constraints and solve 3.16 for x_ddot_0 and lambda_0.
+
+        W depends on the signs of lambda (step 2), so 3.16 is re-solved until the signs
+        used in W are those of the solution (at most 10 times).
+        """
+        self.t = float(t0)
+        x, cx, _ = self.project_positions(np.array(x0, dtype=float))
+        xd = self.project_velocities(np.array(xd0, dtype=float), cx)
+        lam = np.zeros(self.m) if lam_guess is None else np.array(lam_guess, dtype=float)
+        n = self.n
+        for _ in range(10):
+            ev = self.model.evaluate(self.t, x, xd, lam)
+            a = np.zeros((n + self.m, n + self.m))
+            a[:n, :n] = ev.mass
+            a[:n, n:] = ev.c_x.T - ev.w
+            a[n:, :n] = ev.c_x
+            sol = _solve(a, np.concatenate([ev.force, -ev.convective]), self.t)
+            new_lam = sol[n:]
+            same = np.array_equal(np.signbit(new_lam), np.signbit(lam))
+            lam = new_lam
+            if same:
+                break
+        ev = self.model.evaluate(self.t, x, xd, lam)
+        self.x, self.xd, self.xdd, self.lam = x, xd, sol[:n], lam
+        self._store_old(ev)
+        return ev
+
+    def _store_old(self, ev: Evaluation) -> None:
+        """Keep the step-n terms of 3.19 (fixed during the next step's iteration)."""
+        p = self.params
+        b = ev.c_x.T - ev.w
+        self._ev_n, self._xdd_n = ev, self.xdd
+        self._old_f = p.alpha_f * (b @ self.lam - ev.force)
+        self._old_f_size = p.alpha_f * (_absprod(b, self.lam) + _inf(ev.force))
+        self._old_cv = p.alpha_f * ev.convective
+        self._old_cv_size = p.alpha_f * _inf(ev.convective)
+        if self.weighting == "thesis":
+            self._old_f = self._old_f + p.alpha_m * (ev.mass @ self.xdd)
+            self._old_f_size += abs(p.alpha_m) * _absprod(ev.mass, self.xdd)
+            self._old_cv = self._old_cv + p.alpha_m * (ev.c_x @ self.xdd)
+            self._old_cv_size += abs(p.alpha_m) * _absprod(ev.c_x, self.xdd)
+
+    def _inertia_terms(self, ev: Evaluation, xdd: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The alpha_m-weighted rows of 3.19 and the matrices that multiply x_ddot_{n+1}.
+
+        Returns (M-rows, their size, C-rows, their size, M_w, C_w) with the Newton blocks
+        ``(1 - alpha_m) M_w`` and ``(1 - alpha_m) C_w``.
+        """
+        p = self.params
+        one_m = 1.0 - p.alpha_m
+        if self.weighting == "thesis":
+            return (one_m * (ev.mass @ xdd), one_m * _absprod(ev.mass, xdd),
+                    one_m * (ev.c_x @ xdd), one_m * _absprod(ev.c_x, xdd), ev.mass, ev.c_x)
+        one_f, n_ev = 1.0 - p.alpha_f, self._ev_n
+        mw = one_f * ev.mass + p.alpha_f * n_ev.mass
+        cw = one_f * ev.c_x + p.alpha_f * n_ev.c_x
+        acc = one_m * xdd + p.alpha_m * self._xdd_n
+        size_acc = one_m * np.abs(xdd) + abs(p.alpha_m) * np.abs(self._xdd_n)
+        return (mw @ acc, _absprod(mw, size_acc), cw @ acc, _absprod(cw, size_acc), mw, cw)
+
+    # -- one step (3.5.1 steps 1-6) -----------------------------------------------------
+    def step(self) -> tuple[StepReport, Evaluation]:
+        """Advance by dt; raise :class:`SolverFailure` when Newton does not converge."""
+        h, p, n = self.dt, self.params, self.n
+        t1 = self.t + h
+        one_m, one_f = 1.0 - p.alpha_m, 1.0 - p.alpha_f
+        # step 1: initial guesses
+        xdd, lam = self.xdd.copy(), self.lam.copy()
+        x_pred = self.x + h * self.xd + h * h * (0.5 - p.beta) * self.xdd
+        xd_pred = self.xd + h * (1.0 - p.gamma) * self.xdd
+        a = np.zeros((n + self.m, n + self.m))
+        res = np.inf
+        for k in range(self.max_iterations + 1):
+            # step 3: Newmark expansions 3.17/3.18, then the constraint corrections
+            x, cx, nproj = self.project_positions(x_pred + p.beta * h * h * xdd)
+            xd = self.project_velocities(xd_pred + p.gamma * h * xdd, cx)
+            # step 2 (sign rule for mu and C_s) is applied by the model when it builds W
+            ev = self.model.evaluate(t1, x, xd, lam)
+            # step 4: residual of 3.19
+            b = ev.c_x.T - ev.w
+            mrows, msize, crows, csize, mw, cw = self._inertia_terms(ev, xdd)
+            r_x = mrows + one_f * (b @ lam - ev.force) + self._old_f
+            r_c = crows + one_f * ev.convective + self._old_cv
+            size_x = msize + one_f * (_absprod(b, lam) + _inf(ev.force)) + self._old_f_size
+            size_c = csize + one_f * _inf(ev.convective) + self._old_cv_size
+            res = max(_inf(r_x) / _size(size_x), _inf(r_c) / _size(size_c) if self.m else 0.0)
+            if not np.isfinite(res):
+                raise SolverFailure(f"non-finite residual in Newton iteration {k}", t1)
+            if res <= self.tol:
+                self.t, self.x, self.xd, self.xdd, self.lam = t1, x, xd, xdd, lam
+                self._store_old(ev)
+                return StepReport(k, float(res), nproj), ev
+            if k == self.max_iterations:
+                break
+            # step 5: correction with the iteration matrix
+            a[:n, :n] = one_m * mw - one_f * (p.beta * h * h * ev.force_x
+                                              + p.gamma * h * ev.force_xd)
+            a[:n, n:] = one_f * b
+            a[n:, :n] = one_m * cw
+            d = _solve(a, -np.concatenate([r_x, r_c]), t1)
+            xdd = xdd + d[:n]
+            lam = lam + d[n:]
+        raise SolverFailure(f"Newton did not converge in {self.max_iterations} iterations "
+                            f"(scaled residual {res:.3g} > {self.tol:g})", t1)
+
+
+def _inf(v: np.ndarray) -> float:
+    return float(np.max(np.abs(v))) if v.size else 0.0
+
+
+def _absprod(a: np.ndarray, v: np.ndarray) -> float:
+    """Largest row of |A| |v|: the size of the terms summed in A v (its rounding scale)."""
+    return float(np.max(np.abs(a) @ np.abs(v))) if a.size else 0.0
+
+
+def _size(total: float) -> float:
+    # all terms exactly zero: the residual is then exactly zero too; avoid 0/0
+    return total if total > 0.0 else 1.0
+
+
+def _solve(a: np.ndarray, b: np.ndarray, t: float) -> np.ndarray:
+    try:
+        sol = np.linalg.solve(a, b)
+    except np.linalg.LinAlgError as e:
+        raise SolverFailure(f"singular iteration matrix ({e})", t) from e
+    if not np.all(np.isfinite(sol)):
+        raise SolverFailure("non-finite Newton correction", t)
+    return sol
