@@ -1,0 +1,51 @@
+"""Bezier curves (thesis appendix B) evaluated with Bernstein matrices, vectorized.
+
+``C(u) = sum_i B_{i,n}(u) p_i`` with ``B_{i,n}(u) = n! / (i! (n-i)!) u^i (1-u)^(n-i)``.
+Bernstein values are computed in log space so degrees of several thousand stay finite.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.special import gammaln, xlog1py, xlogy
+
+
+def bernstein_matrix(n: int, u: np.ndarray) -> np.ndarray:
+    """Bernstein basis of degree n at parameters u: (len(u), n + 1), rows sum to 1."""
+    u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)[:, None]
+    i = np.arange(n + 1, dtype=float)[None, :]
+    if n == 0:
+        return np.ones((u.shape[0], 1))
+    logc = gammaln(n + 1) - gammaln(i + 1) - gammaln(n - i + 1)
+    return np.exp(logc + xlogy(i, u) + xlog1py(n - i, -u))
+
+
+def bezier(ctrl: np.ndarray, u: np.ndarray, deriv: int = 0) -> np.ndarray:
+    """Bezier curve (or its derivative d^k C / du^k, k <= 2) at parameters u in [0, 1].
+
+    ctrl : (n + 1, ...) control points; returns (len(u), ...).
+    """
+    p = np.asarray(ctrl, dtype=float)
+    n = p.shape[0] - 1
+    flat = p.reshape(n + 1, -1)
+    factor = 1.0
+    for _ in range(deriv):
+        if flat.shape[0] == 1:
+            flat = np.zeros_like(flat)
+            break
+        flat = np.diff(flat, axis=0)
+        factor *= flat.shape[0]
+    m = flat.shape[0] - 1
+    out = factor * (bernstein_matrix(m, np.atleast_1d(u)) @ flat)
+    return out.reshape((len(np.atleast_1d(u)),) + p.shape[1:])
+
+
+def bezier_arclength_param(ctrl: np.ndarray, n_out: int, n_fine: int = 2000) -> np.ndarray:
+    """Points (n_out, d) of a Bezier curve equally spaced by arc length, ends included."""
+    uf = np.linspace(0.0, 1.0, n_fine)
+    pf = bezier(ctrl, uf)
+    seg = np.linalg.norm(np.diff(pf, axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    targets = np.linspace(0.0, cum[-1], n_out)
+    u = np.interp(targets, cum, uf)
+    return bezier(ctrl, u)

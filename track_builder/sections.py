@@ -1,0 +1,276 @@
+"""Transverse cross-sections (thesis 2.1.2): standard straight section, curve sections.
+
+A section is a ``(80, 2)`` float array of (y, z) in the section plane, m: y along L (+ left),
+z along U, the profile line at (0, 0) on the floor. Index layout (the same for every
+section, symmetric; see :mod:`track_builder.grid`): i = 0 right wall top, ..., i = 39/40
+either side of the floor centre, ..., i = 79 left wall top. Per side, outward from the
+centre: ``N_FLOOR`` half-floor points, ``N_FILLET`` points on the 0.125 m quarter circle,
+``N_WALL`` wall points; the last floor point is the fillet start (0.625 m), the last fillet
+point the wall foot, the last wall point the wall top.
+
+Standard straight section (Fig. 2.10): flat floor 1.25 m wide, 0.125 m quarter circles,
+vertical side walls 0.475 m high above them (wall top 0.6 m above the floor).
+
+Curve sections: 20 marked points per video frame (pixels, image y down). Points 1-4 are the
+inner side wall (top to foot): the frame is rotated so 1-4 is vertical and scaled so
+|1-4| = 0.475 m, and point 4 is put at the standard wall foot. The inner side is the
+standard fillet and wall, points 5-8 the (flat) half floor up to the centre, and the outer
+side a Bezier curve with control points 8 (moved to the floor end, 0.625 m), 9 (put on the
+floor, so the wall leaves the floor tangentially) and 10-20 (20 = outer wall top), sampled
+by arc length over the fillet + wall index range. The parametric generator produces the 20
+points from the curve radius, design speed and wall height.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .bezier import bernstein_matrix, bezier, bezier_arclength_param
+
+N_POINTS = 80
+N_FLOOR, N_FILLET, N_WALL = 10, 12, 18
+N_SIDE = N_FLOOR + N_FILLET + N_WALL
+HALF_FLOOR = 0.625  # m
+FILLET_R = 0.125  # m
+WALL = 0.475  # m, straight side wall above the fillet
+FILLET_ARC = FILLET_R * math.pi / 2
+OUTER_TOP_INCLINATION = math.radians(97.0)
+G = 9.81
+
+assert 2 * N_SIDE == N_POINTS
+
+
+def _side_standard() -> tuple[np.ndarray, np.ndarray]:
+    """Left half of the standard section outward from the centre: w (40,), (y, z) (40, 2)."""
+    j = np.arange(N_FLOOR)
+    wf = HALF_FLOOR * (j + 0.5) / (N_FLOOR - 0.5)
+    phi = (np.arange(1, N_FILLET + 1) / N_FILLET) * (math.pi / 2)
+    wr = HALF_FLOOR + FILLET_R * phi
+    ww = HALF_FLOOR + FILLET_ARC + WALL * np.arange(1, N_WALL + 1) / N_WALL
+    w = np.concatenate([wf, wr, ww])
+    y = np.concatenate([wf, HALF_FLOOR + FILLET_R * np.sin(phi),
+                        np.full(N_WALL, HALF_FLOOR + FILLET_R)])
+    z = np.concatenate([np.zeros(N_FLOOR), FILLET_R * (1 - np.cos(phi)),
+                        FILLET_R + (ww - HALF_FLOOR - FILLET_ARC)])
+    return w, np.column_stack([y, z])
+
+
+_W_SIDE, _YZ_SIDE = _side_standard()
+W = np.concatenate([-_W_SIDE[::-1], _W_SIDE])  # (80,) the grid's shared parameter w, m
+
+
+def _assemble(right_out: np.ndarray, left_out: np.ndarray) -> np.ndarray:
+    """Section (80, 2) from its two halves given outward from the centre as (|y|, z)."""
+    r = right_out[::-1] * np.array([-1.0, 1.0])
+    return np.concatenate([r, left_out])
+
+
+def standard_section() -> np.ndarray:
+    """Standard straight section (80, 2), m."""
+    return _assemble(_YZ_SIDE, _YZ_SIDE)
+
+
+def normalize_marked(points_px: np.ndarray) -> np.ndarray:
+    """Marked points (20, 2) in image pixels (y down) -> (20, 2) metric (q, z).
+
+    q points from the inner wall toward the outer side, z up; |1-4| = 0.475 m with 1-4
+    vertical, point 4 at the inner wall foot (q = -0.75, z = 0.125).
+    """
+    p = np.asarray(points_px, dtype=float).copy()
+    if p.shape != (20, 2):
+        raise ValueError(f"marked points must be (20, 2), got {p.shape}")
+    p[:, 1] *= -1.0  # image y down -> up
+    d = p[0] - p[3]  # foot -> top of the inner wall
+    length = float(np.hypot(*d))
+    if length <= 0:
+        raise ValueError("marked points 1 and 4 coincide")
+    ang = math.atan2(d[1], d[0]) - math.pi / 2  # rotate 1-4 onto +z
+    c, s = math.cos(-ang), math.sin(-ang)
+    p = (p - p[3]) @ np.array([[c, s], [-s, c]]) * (WALL / length)
+    if np.mean(p[4:8, 0]) < 0:  # floor left of the wall in the image: mirror to inner = -q
+        p[:, 0] *= -1.0
+    return p + np.array([-(HALF_FLOOR + FILLET_R), FILLET_R])
+
+
+def outer_control_points(marked_m: np.ndarray) -> np.ndarray:
+    """Control points (13, 2) of the outer wall Bezier from normalized points 8-20."""
+    ctrl = np.array(marked_m[7:20], dtype=float)
+    ctrl[0] = (HALF_FLOOR, 0.0)
+    ctrl[1] = (max(ctrl[1, 0], HALF_FLOOR + 0.02), 0.0)
+    return ctrl
+
+
+def curve_section(marked_m: np.ndarray, direction: str) -> np.ndarray:
+    """Section (80, 2) of a curve from normalized marked points (20, 2) (q, z), m.
+
+    direction "left": the inner side is the left (+y) side, the outer wall on the right.
+    """
+    ctrl = outer_control_points(marked_m)
+    wall = bezier_arclength_param(ctrl, N_FILLET + N_WALL + 1)[1:]
+    outer = np.concatenate([_YZ_SIDE[:N_FLOOR], wall])
+    if direction == "left":
+        return _assemble(outer, _YZ_SIDE)
+    return _assemble(_YZ_SIDE, outer)
+
+
+def section_from_pixels(points_px: np.ndarray, direction: str) -> np.ndarray:
+    """Section (80, 2) from one video frame's 20 marked points in pixels."""
+    return curve_section(normalize_marked(points_px), direction)
+
+
+def equilibrium_roll(speed: float, curvature: float, slope: float = 0.0) -> float:
+    """Roll angle of a sled settled in a curve, atan(v^2 |kappa| / (g cos slope)), rad."""
+    return math.atan(speed**2 * abs(curvature) / (G * math.cos(slope)))
+
+
+def _wall_shape(radius: float, design_speed: float, wall_height: float,
+                n: int = 400) -> np.ndarray:
+    """Target outer wall (n, 2) (q, z) from the floor end to the top, m.
+
+    Inclination phi(t) = phi_top (a t + (1 - a) t^2), t = arc fraction, grows smoothly from
+    0 at the floor to 97 degrees at the top; a is chosen so the equilibrium roll at the
+    design speed is reached at about 55 % of the wall height.
+    """
+    psi = equilibrium_roll(design_speed, 1.0 / radius)
+    t = np.linspace(0.0, 1.0, n)
+    best = None
+    for a in np.linspace(0.05, 1.95, 39):
+        phi = OUTER_TOP_INCLINATION * (a * t + (1 - a) * t * t)
+        z = np.concatenate([[0.0], np.cumsum(0.5 * (np.sin(phi[1:]) + np.sin(phi[:-1])))])
+        frac = np.interp(psi, phi, z) / z[-1]
+        if best is None or abs(frac - 0.55) < best[0]:
+            best = (abs(frac - 0.55), phi)
+    phi = best[1]
+    dq = 0.5 * (np.cos(phi[1:]) + np.cos(phi[:-1]))
+    dz = 0.5 * (np.sin(phi[1:]) + np.sin(phi[:-1]))
+    q = np.concatenate([[0.0], np.cumsum(dq)])
+    z = np.concatenate([[0.0], np.cumsum(dz)])
+    scale = wall_height / z[-1]
+    return np.column_stack([HALF_FLOOR + q * scale, z * scale])
+
+
+def parametric_marked_points(radius: float, design_speed: float, wall_height: float
+                             ) -> np.ndarray:
+    """The 20 marked points (20, 2) of a curve frame, normalized metric (q, z), m.
+
+    1-4 the standard inner wall (top to foot), 5-8 the half floor from the inner fillet to
+    the centre, 9-20 Bezier control points least-squares fitted to the target outer wall
+    (control 8 at the floor end and 9 on the floor are fixed by the section rules).
+    """
+    target = _wall_shape(radius, design_speed, wall_height)
+    seg = np.linalg.norm(np.diff(target, axis=0), axis=1)
+    u = np.concatenate([[0.0], np.cumsum(seg)]) / seg.sum()
+    b = bernstein_matrix(12, u)
+    # unknowns: q of control 1; q, z of controls 2..12; control 12 pinned to the top
+    top = target[-1]
+    rhs = target - np.outer(b[:, 0], (HALF_FLOOR, 0.0)) - np.outer(b[:, 12], top)
+    a_q = b[:, 1:12]
+    a_z = b[:, 2:12]
+    cq = np.linalg.lstsq(a_q, rhs[:, 0], rcond=None)[0]
+    cz = np.linalg.lstsq(a_z, rhs[:, 1], rcond=None)[0]
+    ctrl = np.zeros((13, 2))
+    ctrl[0] = (HALF_FLOOR, 0.0)
+    ctrl[1:12, 0] = cq
+    ctrl[2:12, 1] = cz
+    ctrl[12] = top
+    inner_x = -(HALF_FLOOR + FILLET_R)
+    wall = np.column_stack([np.full(4, inner_x), FILLET_R + WALL * np.linspace(1, 0, 4)])
+    floor = np.column_stack([np.linspace(-HALF_FLOOR, 0.0, 4), np.zeros(4)])
+    return np.concatenate([wall, floor, ctrl[1:]])
+
+
+def parametric_section(radius: float, design_speed: float, wall_height: float,
+                       direction: str) -> np.ndarray:
+    """Section (80, 2) of a curve from the parametric generator, m."""
+    return curve_section(parametric_marked_points(radius, design_speed, wall_height),
+                         direction)
+
+
+def section_u(section: np.ndarray) -> np.ndarray:
+    """Lateral arc length u (..., 80) of each point from the profile line, m, + left.
+
+    section : (..., 80, 2). Polyline lengths corrected by those of the standard section,
+    so u == w exactly on straights.
+    """
+    sec = np.asarray(section, dtype=float)
+
+    def cum(p: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        q = p[..., idx, :]
+        first = np.linalg.norm(q[..., :1, :], axis=-1)
+        steps = np.linalg.norm(np.diff(q, axis=-2), axis=-1)
+        return np.cumsum(np.concatenate([first, steps], axis=-1), axis=-1)
+
+    std = standard_section()
+    out = np.empty(sec.shape[:-1])
+    for side, idx in ((1.0, np.arange(N_SIDE, N_POINTS)), (-1.0, np.arange(N_SIDE - 1, -1, -1))):
+        out[..., idx] = side * (np.abs(W[idx]) + cum(sec, idx) - cum(std, idx))
+    return out
+
+
+def wall_inclination(section: np.ndarray, side: str) -> tuple[np.ndarray, np.ndarray]:
+    """Inclination of one half from the centre outward: (u at segment midpoints, angle rad).
+
+    Angle 0 = horizontal floor, pi/2 = vertical wall; side "left" or "right".
+    """
+    sec = np.asarray(section, dtype=float)
+    u = section_u(sec)
+    idx = np.arange(N_SIDE, N_POINTS) if side == "left" else np.arange(N_SIDE - 1, -1, -1)
+    p = sec[idx]
+    d = np.diff(p, axis=0)
+    out_sign = 1.0 if side == "left" else -1.0
+    ang = np.arctan2(d[:, 1], out_sign * d[:, 0])
+    return 0.5 * (u[idx][1:] + u[idx][:-1]), ang
+
+
+def equilibrium_point(section: np.ndarray, speed: float, curvature: float,
+                      slope: float = 0.0) -> tuple[float, float, float]:
+    """Where the outer wall's inclination equals the equilibrium roll: (u, y, z), m.
+
+    The outer side is the right one in a left curve (curvature > 0). Clamped to the wall
+    top when the wall is not steep enough; (0, 0, 0) on a straight.
+    """
+    if curvature == 0.0:
+        return 0.0, 0.0, 0.0
+    sec = np.asarray(section, dtype=float)
+    side = "right" if curvature > 0 else "left"
+    um, ang = wall_inclination(sec, side)
+    psi = equilibrium_roll(speed, curvature, slope)
+    above = np.nonzero(ang >= psi)[0]
+    u_all = section_u(sec)
+    idx = np.arange(N_SIDE, N_POINTS) if side == "left" else np.arange(N_SIDE - 1, -1, -1)
+    if len(above) == 0:
+        u = float(u_all[idx[-1]])
+    elif above[0] == 0:
+        u = float(um[0])
+    else:
+        k = above[0]
+        f = (psi - ang[k - 1]) / (ang[k] - ang[k - 1])
+        u = float(um[k - 1] + f * (um[k] - um[k - 1]))
+    order = np.argsort(u_all)
+    y = float(np.interp(u, u_all[order], sec[order, 0]))
+    z = float(np.interp(u, u_all[order], sec[order, 1]))
+    return u, y, z
+
+
+def equilibrium_u(section: np.ndarray, speed: float, curvature: float,
+                  slope: float = 0.0) -> float:
+    """Lateral position u (m, + left) where the outer wall's inclination is the roll a sled
+    settles at, atan(v^2 |kappa| / (g cos slope)); see :func:`equilibrium_point`."""
+    return equilibrium_point(section, speed, curvature, slope)[0]
+
+
+def frames_sections(points_px: np.ndarray | None, direction: str, radius: float,
+                    design_speed: float, wall_height: float) -> np.ndarray:
+    """Sections (F, 80, 2) of a curve's frames: from marked pixels, else parametric (F=1)."""
+    if points_px is None:
+        return parametric_section(radius, design_speed, wall_height, direction)[None]
+    return np.stack([section_from_pixels(p, direction) for p in points_px])
+
+
+def bezier_sections(frames: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Sections (len(u), 80, 2) interpolated between frames (F, 80, 2) by one Bezier."""
+    if frames.shape[0] == 1:
+        return np.repeat(frames, len(u), axis=0)
+    return bezier(frames, u)

@@ -1,0 +1,423 @@
+"""Track spec: a hand-writable TOML file describing one track, parsed and validated.
+
+Format (every length in m, speed in m/s, angle in degrees; stations are plan arc length
+along the profile line, i.e. the length of its horizontal projection, as in road design)::
+
+    [track]
+    name = "park_city"          # required
+    station0 = 0.0              # station of the profile line's first point (default 0)
+    start_station = 35.0        # where a run starts (default 35, the loading point)
+    finish_station = 1335.0     # finish line (default: end of the line)
+    heading0 = 0.0              # direction of the first segment, degrees from +X (default 0)
+    origin = [0.0, 0.0]         # X, Y of the first point (default 0, 0)
+
+    [[segment]]                 # segments in order; straight, curve, straight, ..., straight
+    kind = "straight"
+    length = 50.0
+
+    [[segment]]
+    kind = "curve"
+    name = "Sunny"              # optional
+    length = 45.0               # whole curve segment: entry clothoid + arc + exit clothoid
+    radius = 35.0               # arc radius
+    direction = "left"          # left = centre of curvature on the left, heading increases
+    clothoid_in = 10.0          # optional; default: the roll-rate rule (see below)
+    clothoid_out = 10.0         # optional
+    design_speed = 15.0         # speed the cross-section is banked for
+    wall_height = 2.5           # height of the outer wall top above the floor
+    section = "parametric"      # or { csv = "curve1.csv", frames = [1, 2, 3] }
+
+    [elevation]                 # elevation at the profile line, linearly interpolated
+    table = [[-20.0, 2232.7], [0.0, 2232.257], ...]
+
+    [[timing]]                  # named timing points; curve entries/exits are added
+    name = "split1"             # automatically as "C1 in", "C1 out", ...
+    station = 50.0
+
+Default clothoid length: long enough that a sled at the design speed is asked a roll rate of
+at most 1.5 rad/s (:func:`track_builder.centerline.default_clothoid_length`).
+
+The ``csv`` of a curve is an ImageJ results table of marked points (columns ``X``, ``Y`` in
+pixels, image y downward, and ``Slice`` or ``Frame`` numbering the video frames); every frame
+holds exactly 20 points in marking order (see :mod:`track_builder.sections`). Its path is
+relative to the spec file. ``frames`` picks and orders the frames used (default: all).
+
+Every problem raises :class:`~track_builder.errors.TrackSpecError` naming the file, the field
+(``segment[3].radius``, segments counted from 0) and what was expected, before anything is built.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import TrackSpecError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+N_MARKED = 20  # marked points per video frame (thesis section 2.1.2)
+
+_TRACK_KEYS = {"name", "station0", "start_station", "finish_station", "heading0", "origin"}
+_STRAIGHT_KEYS = {"kind", "length", "name"}
+_CURVE_KEYS = {"kind", "length", "name", "radius", "direction", "clothoid_in", "clothoid_out",
+               "design_speed", "wall_height", "section"}
+_TOP_KEYS = {"track", "segment", "elevation", "timing"}
+
+
+@dataclass(frozen=True)
+class SectionSource:
+    """Where a curve's cross-sections come from.
+
+    kind : "parametric" or "csv".
+    csv : path of the marked-point CSV (kind "csv").
+    frames : frame numbers used, in order.
+    points : (F, 20, 2) float marked points per frame, image pixels (x right, y down).
+    """
+
+    kind: str = "parametric"
+    csv: str | None = None
+    frames: tuple[int, ...] = ()
+    points: np.ndarray | None = field(default=None, compare=False)
+
+
+@dataclass(frozen=True)
+class SegmentSpec:
+    """One profile-line segment. Curve-only fields are None on straights; m, m/s."""
+
+    kind: str
+    length: float
+    name: str | None = None
+    radius: float | None = None
+    direction: str | None = None
+    clothoid_in: float | None = None
+    clothoid_out: float | None = None
+    design_speed: float | None = None
+    wall_height: float | None = None
+    section: SectionSource | None = None
+
+    @property
+    def sign(self) -> float:
+        """+1 for a left curve (heading increases), -1 for right, 0 for a straight."""
+        if self.kind != "curve":
+            return 0.0
+        return 1.0 if self.direction == "left" else -1.0
+
+
+@dataclass(frozen=True)
+class TrackSpec:
+    """A parsed, validated track spec (clothoid lengths resolved)."""
+
+    file: str
+    name: str
+    station0: float
+    start_station: float
+    finish_station: float
+    heading0: float  # rad
+    origin: tuple[float, float]
+    segments: tuple[SegmentSpec, ...]
+    elevation: tuple[tuple[float, float], ...]
+    timing: tuple[tuple[str, float], ...]
+
+    @property
+    def length(self) -> float:
+        """Profile-line length (plan arc length), m."""
+        return float(sum(seg.length for seg in self.segments))
+
+    @property
+    def station_end(self) -> float:
+        return self.station0 + self.length
+
+    def normalized(self) -> dict:
+        """JSON-able content that determines the built geometry (file paths left out)."""
+        segs = []
+        for seg in self.segments:
+            d = asdict(seg)
+            d.pop("section")
+            if seg.section is not None:
+                d["section"] = {"kind": seg.section.kind, "frames": list(seg.section.frames),
+                                "points": None if seg.section.points is None
+                                else np.round(seg.section.points, 6).tolist()}
+            segs.append(d)
+        return {"name": self.name, "station0": self.station0, "start": self.start_station,
+                "finish": self.finish_station, "heading0": self.heading0,
+                "origin": list(self.origin), "segments": segs,
+                "elevation": [list(p) for p in self.elevation],
+                "timing": [list(t) for t in self.timing]}
+
+    def normalized_json(self) -> str:
+        return json.dumps(self.normalized(), sort_keys=True, separators=(",", ":"))
+
+
+def _is_num(v: object) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+class _Checker:
+    def __init__(self, file: str) -> None:
+        self.file = file
+
+    def fail(self, fld: str, expected: str, got: object = None, *, show: bool = True):
+        if show:
+            raise TrackSpecError(self.file, fld, expected, got)
+        raise TrackSpecError(self.file, fld, expected)
+
+    def keys(self, table: object, allowed: set[str], where: str) -> dict:
+        if not isinstance(table, dict):
+            self.fail(where, "a table", table)
+        for k in table:
+            if k not in allowed:
+                self.fail(f"{where}.{k}" if where else k,
+                          f"one of the known keys {sorted(allowed)}", k)
+        return table
+
+    def number(self, table: dict, key: str, where: str, *, positive: bool = False,
+               nonneg: bool = False, default: float | None = None,
+               required: bool = False) -> float | None:
+        fld = f"{where}.{key}" if where else key
+        if key not in table:
+            if required:
+                self.fail(fld, "a number (missing)", show=False)
+            return default
+        v = table[key]
+        cond = "> 0" if positive else (">= 0" if nonneg else "")
+        if not _is_num(v):
+            self.fail(fld, f"a number {cond}".strip(), v)
+        if positive and v <= 0 or nonneg and v < 0:
+            self.fail(fld, f"a number {cond}", v)
+        return float(v)
+
+    def string(self, table: dict, key: str, where: str, *, required: bool = False,
+               choices: tuple[str, ...] | None = None) -> str | None:
+        fld = f"{where}.{key}" if where else key
+        if key not in table:
+            if required:
+                self.fail(fld, "a string (missing)" if not choices
+                          else f"one of {list(choices)} (missing)", show=False)
+            return None
+        v = table[key]
+        if not isinstance(v, str) or not v:
+            self.fail(fld, "a non-empty string" if not choices else f"one of {list(choices)}", v)
+        if choices and v not in choices:
+            self.fail(fld, f"one of {list(choices)}", v)
+        return v
+
+
+def load_spec(path: str | Path) -> TrackSpec:
+    """Read and validate a track spec TOML file; raises TrackSpecError on any problem."""
+    path = Path(path)
+    fname = path.name
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise TrackSpecError(fname, "(file)", "a readable TOML file", str(e)) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise TrackSpecError(fname, "(syntax)", "valid TOML", str(e)) from None
+    return parse_spec(data, fname, base_dir=path.parent)
+
+
+def parse_spec(data: dict, file: str = "<spec>", base_dir: Path | None = None) -> TrackSpec:
+    """Validate a spec given as a dict (as read from TOML); see the module docstring."""
+    from .centerline import default_clothoid_length
+
+    c = _Checker(file)
+    c.keys(data, _TOP_KEYS, "")
+    if "track" not in data:
+        c.fail("track", "a [track] table (missing)", show=False)
+    t = c.keys(data["track"], _TRACK_KEYS, "track")
+    name = c.string(t, "name", "track", required=True)
+    station0 = c.number(t, "station0", "track", default=0.0)
+    start = c.number(t, "start_station", "track", default=35.0)
+    finish = c.number(t, "finish_station", "track")
+    heading0 = math.radians(c.number(t, "heading0", "track", default=0.0))
+    origin = t.get("origin", [0.0, 0.0])
+    if not (isinstance(origin, list) and len(origin) == 2 and all(map(_is_num, origin))):
+        c.fail("track.origin", "a list of two numbers [X, Y]", origin)
+
+    # segments
+    raw_segs = data.get("segment")
+    if not isinstance(raw_segs, list) or not raw_segs:
+        c.fail("segment", "at least one [[segment]] table", raw_segs, show=raw_segs is not None)
+    parsed: list[dict] = []
+    for k, s in enumerate(raw_segs):
+        where = f"segment[{k}]"
+        if not isinstance(s, dict):
+            c.fail(where, "a table", s)
+        kind = c.string(s, "kind", where, required=True, choices=("straight", "curve"))
+        c.keys(s, _CURVE_KEYS if kind == "curve" else _STRAIGHT_KEYS, where)
+        d: dict = {"kind": kind, "length": c.number(s, "length", where, positive=True,
+                                                     required=True),
+                   "name": c.string(s, "name", where)}
+        if kind == "curve":
+            d["radius"] = c.number(s, "radius", where, positive=True, required=True)
+            d["direction"] = c.string(s, "direction", where, required=True,
+                                      choices=("left", "right"))
+            d["design_speed"] = c.number(s, "design_speed", where, positive=True,
+                                         required=True)
+            d["wall_height"] = c.number(s, "wall_height", where, positive=True, required=True)
+            if d["wall_height"] <= 0.6:
+                c.fail(f"{where}.wall_height", "a number > 0.6 (above the straight wall top)",
+                       s["wall_height"])
+            d["clothoid_in"] = c.number(s, "clothoid_in", where, positive=True)
+            d["clothoid_out"] = c.number(s, "clothoid_out", where, positive=True)
+            d["section"] = _parse_section(c, s.get("section", "parametric"), where, base_dir)
+        parsed.append(d)
+    for k, d in enumerate(parsed):
+        want = "straight" if k % 2 == 0 else "curve"
+        if d["kind"] != want:
+            c.fail(f"segment[{k}].kind",
+                   f"'{want}' (segments alternate straight, curve, ..., straight: every curve "
+                   "is preceded and followed by a straight)", d["kind"])
+    if parsed[-1]["kind"] != "straight":
+        c.fail(f"segment[{len(parsed) - 1}].kind",
+               "'straight' (the line ends with a straight after the last curve)", "curve")
+    length = sum(d["length"] for d in parsed)
+    end = station0 + length
+
+    # elevation
+    if "elevation" not in data:
+        c.fail("elevation", "an [elevation] table (missing)", show=False)
+    e = c.keys(data["elevation"], {"table"}, "elevation")
+    table = e.get("table")
+    if not isinstance(table, list) or len(table) < 2:
+        c.fail("elevation.table", "a list of at least two [station, elevation] pairs",
+               table, show=table is not None)
+    for j, row in enumerate(table):
+        if not (isinstance(row, list) and len(row) == 2 and all(map(_is_num, row))):
+            c.fail(f"elevation.table[{j}]", "a pair [station, elevation] of numbers", row)
+        if j and row[0] <= table[j - 1][0]:
+            c.fail(f"elevation.table[{j}]", f"a station > {table[j - 1][0]} (strictly increasing)",
+                   row[0])
+    elev = tuple((float(a), float(b)) for a, b in table)
+    if elev[0][0] > station0 + 1e-9 or elev[-1][0] < end - 1e-9:
+        c.fail("elevation.table", f"stations covering the profile line [{station0:g}, {end:g}]",
+               f"[{elev[0][0]:g}, {elev[-1][0]:g}]")
+
+    if finish is None:
+        finish = end
+    if not station0 <= start < end:
+        c.fail("track.start_station", f"a station in [{station0:g}, {end:g})", start)
+    if not start < finish <= end + 1e-9:
+        c.fail("track.finish_station", f"a station in ({start:g}, {end:g}]", finish)
+
+    # resolve clothoids, check they fit
+    st = np.array([p[0] for p in elev])
+    zt = np.array([p[1] for p in elev])
+    s_cursor = station0
+    segs: list[SegmentSpec] = []
+    for k, d in enumerate(parsed):
+        if d["kind"] == "curve":
+            a, b = s_cursor, s_cursor + d["length"]
+            grid = np.linspace(a, b, 50)
+            slope = np.max(np.abs(np.gradient(np.interp(grid, st, zt), grid)))
+            rule = default_clothoid_length(d["radius"], d["design_speed"], math.atan(slope))
+            for key in ("clothoid_in", "clothoid_out"):
+                if d[key] is None:
+                    d[key] = rule
+            if d["clothoid_in"] + d["clothoid_out"] >= d["length"]:
+                c.fail(f"segment[{k}].length",
+                       f"a length > clothoid_in + clothoid_out = "
+                       f"{d['clothoid_in'] + d['clothoid_out']:.2f} (room for the arc)",
+                       d["length"])
+        s_cursor += d["length"]
+        segs.append(SegmentSpec(**d))
+
+    # timing
+    raw_t = data.get("timing", [])
+    if not isinstance(raw_t, list):
+        c.fail("timing", "a list of [[timing]] tables", raw_t)
+    timing = []
+    names = set()
+    for j, tp in enumerate(raw_t):
+        where = f"timing[{j}]"
+        c.keys(tp, {"name", "station"}, where)
+        nm = c.string(tp, "name", where, required=True)
+        stn = c.number(tp, "station", where, required=True)
+        if not station0 <= stn <= end:
+            c.fail(f"{where}.station", f"a station in [{station0:g}, {end:g}]", stn)
+        if nm in names:
+            c.fail(f"{where}.name", "a name not used by another timing point", nm)
+        names.add(nm)
+        timing.append((nm, stn))
+    return TrackSpec(file=file, name=name, station0=station0, start_station=start,
+                     finish_station=finish, heading0=heading0,
+                     origin=(float(origin[0]), float(origin[1])), segments=tuple(segs),
+                     elevation=elev, timing=tuple(timing))
+
+
+def _parse_section(c: _Checker, v: object, where: str, base_dir: Path | None) -> SectionSource:
+    fld = f"{where}.section"
+    if v == "parametric":
+        return SectionSource()
+    if not isinstance(v, dict):
+        c.fail(fld, "\"parametric\" or a table { csv = \"file.csv\", frames = [...] }", v)
+    c.keys(v, {"csv", "frames"}, fld)
+    name = c.string(v, "csv", fld, required=True)
+    frames = v.get("frames")
+    if frames is not None and not (isinstance(frames, list) and frames and all(
+            isinstance(f, int) and not isinstance(f, bool) for f in frames)):
+        c.fail(f"{fld}.frames", "a non-empty list of frame numbers (integers)", frames)
+    csv_path = (base_dir or Path(".")) / name
+    by_frame = read_marked_points(csv_path)
+    if frames is None:
+        frames = sorted(by_frame)
+    for f in frames:
+        if f not in by_frame:
+            c.fail(f"{fld}.frames", f"frame numbers present in {name} {sorted(by_frame)}", f)
+    if len(frames) < 1:
+        c.fail(f"{fld}.frames", "at least one frame", frames)
+    pts = np.stack([by_frame[f] for f in frames])
+    return SectionSource(kind="csv", csv=name, frames=tuple(frames), points=pts)
+
+
+def read_marked_points(path: str | Path) -> dict[int, np.ndarray]:
+    """Read an ImageJ results CSV of marked points: {frame: (20, 2) pixel coordinates}.
+
+    Columns ``X`` and ``Y`` are required; ``Slice`` (or ``Frame``) numbers the frames (all
+    rows are frame 1 without it). Raises TrackSpecError naming the CSV file.
+    """
+    path = Path(path)
+    fname = path.name
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = list(csv.reader(fh))
+    except (OSError, UnicodeDecodeError, csv.Error) as e:
+        raise TrackSpecError(fname, "(file)", "a readable CSV file", str(e)) from None
+    if not rows:
+        raise TrackSpecError(fname, "(header)", "a header row with columns X and Y")
+    header = [h.strip() for h in rows[0]]
+    if "X" not in header or "Y" not in header:
+        raise TrackSpecError(fname, "(header)", "columns named X and Y", rows[0])
+    ix, iy = header.index("X"), header.index("Y")
+    ifr = next((header.index(n) for n in ("Slice", "Frame") if n in header), None)
+    by_frame: dict[int, list] = {}
+    for r, row in enumerate(rows[1:], start=2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        try:
+            x, y = float(row[ix]), float(row[iy])
+            fr = 1 if ifr is None else int(float(row[ifr]))
+        except (ValueError, IndexError):
+            raise TrackSpecError(fname, f"row {r}", "numbers in columns X, Y"
+                                 + ("" if ifr is None else f", {header[ifr]}"), row) from None
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise TrackSpecError(fname, f"row {r}", "finite X, Y", row)
+        by_frame.setdefault(fr, []).append((x, y))
+    if not by_frame:
+        raise TrackSpecError(fname, "(rows)", "at least one frame of marked points")
+    out = {}
+    for fr, pts in sorted(by_frame.items()):
+        if len(pts) != N_MARKED:
+            raise TrackSpecError(fname, f"frame {fr}", f"{N_MARKED} marked points", len(pts))
+        out[fr] = np.asarray(pts, dtype=float)
+    return out

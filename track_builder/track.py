@@ -1,0 +1,196 @@
+"""The ``Track``: a built track (profile line, section grid, lazy surface and mesh).
+
+    >>> from track_builder.track import load_track
+    >>> track = load_track("park_city")          # shipped name or path to a TOML spec
+    >>> track.grid.points.shape                  # (K, 80, 3)
+    >>> track.centerline.position([35.0])        # (1, 3)
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import time
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .assembly import assemble
+from .cache import load_entry, store_entry
+from .centerline import CenterLine, CurveInfo, curve_roll_rate, max_roll_rate
+from .errors import TrackSpecError
+from .grid import SectionGrid
+from .sections import equilibrium_point
+from .spec import TrackSpec, load_spec
+
+BUILDER_VERSION = f"{__version__}+geom1"
+TRACKS_DIR = Path(__file__).parent / "tracks"
+
+__all__ = ["Track", "CurveInfo", "load_track", "build_track", "spec_hash", "shipped_tracks",
+           "resolve_track_path", "max_roll_rate"]
+
+
+def shipped_tracks() -> list[str]:
+    """Names of the tracks shipped in track_builder/tracks."""
+    return sorted(p.stem for p in TRACKS_DIR.glob("*.toml"))
+
+
+def resolve_track_path(name_or_path: str | Path) -> Path:
+    """A shipped track's spec path for a bare name, else the given path."""
+    p = Path(name_or_path)
+    if p.suffix == "" and len(p.parts) == 1 and (TRACKS_DIR / f"{p}.toml").exists():
+        return TRACKS_DIR / f"{p}.toml"
+    if not p.exists():
+        raise TrackSpecError(str(name_or_path), "(file)",
+                             f"a shipped track name {shipped_tracks()} or an existing TOML file")
+    return p
+
+
+def spec_hash(spec: TrackSpec) -> str:
+    """sha256 of the normalized spec plus the builder version (hex)."""
+    h = hashlib.sha256(spec.normalized_json().encode())
+    h.update(BUILDER_VERSION.encode())
+    return h.hexdigest()
+
+
+class Track:
+    """A built track. Stations s in m along the profile line, lateral u in m (+ left)."""
+
+    def __init__(self, spec: TrackSpec, grid: SectionGrid, yz: np.ndarray,
+                 centerline: CenterLine | None = None, cache_path: Path | None = None,
+                 build_seconds: float = 0.0) -> None:
+        self.spec = spec
+        self.name: str = spec.name
+        self.spec_hash: str = spec_hash(spec)
+        self.centerline: CenterLine = centerline or CenterLine(spec)
+        self.grid: SectionGrid = grid
+        self.yz = yz  # (K, 80, 2) section shapes in the section plane, m
+        self.length: float = spec.length
+        self.start_station: float = spec.start_station
+        self.finish_station: float = spec.finish_station
+        self.cache_path: Path | None = cache_path
+        self.build_seconds: float = build_seconds
+        self.curves: list[CurveInfo] = self.centerline.curves
+        z = self.centerline.elevation([spec.station0, spec.finish_station])
+        self.drop: float = float(z[0] - z[1])  # m, line start (the start house) to finish
+        tp = [(f"C{c.number} in", c.s_entry) for c in self.curves]
+        tp += [(f"C{c.number} out", c.s_exit) for c in self.curves]
+        tp += list(spec.timing)
+        self.timing_points: list[tuple[str, float]] = sorted(tp, key=lambda t: (t[1], t[0]))
+
+    def __repr__(self) -> str:
+        return (f"Track({self.name!r}, length={self.length:.1f} m, drop={self.drop:.1f} m, "
+                f"{len(self.curves)} curves, {self.grid.n_sections} sections)")
+
+    @cached_property
+    def surface(self):
+        """Smooth surface with closest-point queries (track_builder.surface.Surface)."""
+        from .surface import Surface
+
+        return Surface(self.grid)
+
+    @cached_property
+    def mesh(self):
+        """Triangle mesh (track_builder.mesh.TrackMesh)."""
+        from .mesh import TrackMesh
+
+        return TrackMesh.from_grid(self.grid)
+
+    @property
+    def n_sections(self) -> int:
+        return self.grid.n_sections
+
+    @property
+    def n_triangles(self) -> int:
+        """Triangles of the mesh between consecutive sections: (K - 1) * 2 * (I - 1)."""
+        return (self.grid.n_sections - 1) * 2 * (self.grid.n_points - 1)
+
+    def section_yz(self, s: float) -> np.ndarray:
+        """2D section (80, 2) at station s (m), linear between the grid's sections."""
+        gs = self.grid.s
+        k = int(np.clip(np.searchsorted(gs, s) - 1, 0, len(gs) - 2))
+        f = float(np.clip((s - gs[k]) / (gs[k + 1] - gs[k]), 0.0, 1.0))
+        return (1.0 - f) * self.yz[k] + f * self.yz[k + 1]
+
+    def equilibrium_point(self, s: float, speed: float) -> tuple[float, float, float]:
+        """(u, y, z) in m on the outer wall at station s where a sled at speed (m/s)
+        settles: wall inclination = atan(v^2 |kappa| / (g cos slope)). (0, 0, 0) on straights.
+        """
+        kappa = float(self.centerline.curvature(s)[0])
+        slope = float(self.centerline.slope(s)[0])
+        return equilibrium_point(self.section_yz(s), speed, kappa, slope)
+
+    def equilibrium_u(self, section_or_station: float | np.ndarray, speed: float,
+                      curvature: float | None = None, slope: float = 0.0) -> float:
+        """Lateral position u (m, + left) of the equilibrium line at a station, or on a
+        given section (80, 2) with its signed curvature (1/m)."""
+        if np.ndim(section_or_station) == 0:
+            return self.equilibrium_point(float(section_or_station), speed)[0]
+        if curvature is None:
+            raise ValueError("curvature is required when a section array is given")
+        return equilibrium_point(np.asarray(section_or_station), speed, curvature, slope)[0]
+
+    def max_roll_rate(self) -> tuple[float, float]:
+        """Largest roll rate the sections ask at the design speeds, rad/s, and its station."""
+        return max_roll_rate(self.centerline)
+
+    def curve_roll_rates(self) -> list[tuple[float, float]]:
+        """Per curve: (max roll rate asked, rad/s; station, m)."""
+        return [curve_roll_rate(self.centerline, c) for c in self.curves]
+
+    def summary(self) -> dict:
+        """JSON-able description (no mesh built)."""
+        rate, at = self.max_roll_rate()
+        rates = self.curve_roll_rates()
+        return {
+            "name": self.name, "spec_hash": self.spec_hash, "length": self.length,
+            "start_station": self.start_station, "finish_station": self.finish_station,
+            "drop": self.drop, "segments": len(self.spec.segments),
+            "sections": self.n_sections, "triangles": self.n_triangles,
+            "max_roll_rate": rate, "max_roll_rate_station": at,
+            "elevation_smoothing_error": self.centerline.elevation_error_at_table(),
+            "curves": [{"number": c.number, "name": c.name, "direction": c.direction,
+                        "radius": c.radius, "s_entry": c.s_entry, "s_arc_start": c.s_arc_start,
+                        "s_arc_end": c.s_arc_end, "s_exit": c.s_exit,
+                        "turn_deg": math.degrees(c.turn), "design_speed": c.design_speed,
+                        "max_roll_rate": r[0], "max_roll_rate_station": r[1]}
+                       for c, r in zip(self.curves, rates, strict=True)],
+            "timing_points": [[n, s] for n, s in self.timing_points],
+            "build_seconds": self.build_seconds,
+            "cache_path": None if self.cache_path is None else str(self.cache_path),
+        }
+
+
+def build_track(spec: TrackSpec, progress: bool = False) -> Track:
+    """Build a Track from a parsed spec without touching the cache."""
+    t0 = time.perf_counter()
+    line = CenterLine(spec)
+    a = assemble(spec, line, progress=progress)
+    return Track(spec, a.grid, a.yz, line, None, time.perf_counter() - t0)
+
+
+def load_track(name_or_path: str | Path, *, use_cache: bool = True,
+               progress: bool = True) -> Track:
+    """Load a shipped track by name (track_builder/tracks/<name>.toml) or a spec by path.
+
+    Builds it (and stores it in the cache) unless a cached build of the same spec hash
+    exists and use_cache is True. Raises TrackSpecError for a bad spec before building.
+    """
+    spec = load_spec(resolve_track_path(name_or_path))
+    h = spec_hash(spec)
+    t0 = time.perf_counter()
+    if use_cache:
+        hit = load_entry(h)
+        if hit is not None:
+            grid, yz, _meta = hit
+            from .cache import entry_path
+
+            return Track(spec, grid, yz, None, entry_path(h), time.perf_counter() - t0)
+    track = build_track(spec, progress=progress)
+    meta = {"name": spec.name, "spec_hash": h, "builder_version": BUILDER_VERSION,
+            "build_seconds": track.build_seconds, "sections": track.n_sections,
+            "spec": spec.normalized()}
+    track.cache_path = store_entry(h, track.grid, track.yz, meta)
+    return track
