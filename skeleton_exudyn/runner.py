@@ -159,7 +159,7 @@ class RunSession:
 
     def close(self, extra: dict[str, Any] | None = None) -> dict[str, Any]:
         """Write the final log with the result and return the result dictionary."""
-        from .telemetry import crossings
+        from .telemetry import contact_counts, crossings
 
         arrays = self.writer.arrays()
         sim_time = float(self.state.t - arrays["t"][0])
@@ -177,6 +177,7 @@ class RunSession:
             "splits": {k: v for k, v in crossings(arrays, self.timing_points).items()
                        if v is not None},
             "mean_iterations": float(np.mean(arrays["iterations"][1:])) if self.steps else 0.0,
+            "contacts": contact_counts(arrays["lam"], arrays["gap"], arrays["beyond_wall"]),
             "log": str(self.writer.path),
         }
         result.update(extra or {})
