@@ -1,0 +1,343 @@
+"""The product backend: the sled model (physics.py) stepped by Exudyn's generalized-alpha.
+
+Items: an Euler-parameter rigid body (NodeRigidBodyEP + ObjectRigidBody) and a one-coordinate
+NodeGenericODE2 for alpha; every applied force (gravity, drag, friction, steering, frame
+torsion and, for ``compliant``, the runner normal forces) in one ObjectGenericODE2 force user
+function with a Jacobian user function; for ``bilateral`` the four runner constraints in one
+ObjectConnectorCoordinateVector with constraint and Jacobian user functions. Both call
+:class:`skeleton_exudyn.physics.SledModel`, whose kinematics is cached per q.
+
+Stepping is one ``SolveSteps`` per call at a fixed dt so that the steering inputs can change
+every step. Exudyn's renderer is never started and it writes no files.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+from .errors import LeftTrack, NonFiniteState, SolverFailure
+from .kinematics import g_global_nb
+from .params import SledParams
+from .physics import S_BEYOND, S_DELTA, S_DIST, S_ITER, S_S, S_U, SledModel, initial_state
+from .stepping import SledState, StepDiagnostics
+
+OUT_S, OUT_U, OUT_DIST = 12, 14, 15  # fields of the surface query record
+MAX_CM_DISTANCE = 1.0  # m: centre of mass farther than this from the surface = left the track
+
+
+@contextlib.contextmanager
+def _quiet_stdio():
+    """Silence C-level stdout/stderr (Exudyn prints its warnings there) for the block."""
+    fds = []
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        for fd in (1, 2):
+            fds.append((fd, os.dup(fd)))
+            os.dup2(devnull, fd)
+        os.close(devnull)
+    except OSError:
+        pass
+    try:
+        yield
+    finally:
+        for fd, saved in fds:
+            os.dup2(saved, fd)
+            os.close(saved)
+
+
+class ExudynStepper:
+    """One sled on one track surface, stepped by Exudyn (implements ``stepping.Stepper``).
+
+    surface : track surface with a closest-point kernel.  params : SledParams.
+    start : StartSpec.  solver : SolverSpec.  mesh : triangle mesh for the centroid mode.
+    finish_station : m, not used for stopping here (the run loop stops at the finish).
+
+    Friction in ``bilateral`` uses ``solver.friction_lambda``: "last_step" = the multipliers of
+    the previous step (read after each step; one Newton iterate behind), "iterate" = the
+    current Newton iterate from ``mbs.systemData.GetAECoordinates()`` (zero at a step's first
+    residual).
+    """
+
+    backend = "exudyn"
+
+    def __init__(self, surface, params: SledParams, start, solver, *, mesh=None,
+                 finish_station: float | None = None) -> None:
+        if solver.contact not in ("compliant", "bilateral"):
+            raise ValueError(f"solver.contact must be compliant or bilateral: {solver.contact!r}")
+        if solver.friction_lambda not in ("last_step", "iterate"):
+            raise ValueError("solver.friction_lambda must be 'last_step' or 'iterate', got "
+                             f"{solver.friction_lambda!r}")
+        if not solver.dt > 0:
+            raise ValueError(f"solver.dt must be > 0, got {solver.dt!r}")
+        self.surface, self.params, self.start, self.solver = surface, params, start, solver
+        self.mesh, self.finish_station = mesh, finish_station
+        self.dt = float(solver.dt)
+        self.model = SledModel(params, surface, contact=solver.contact,
+                               surface_mode=solver.surface, mesh=mesh,
+                               contact_stiffness=solver.contact_stiffness,
+                               contact_damping=solver.contact_damping)
+        self.bilateral = solver.contact == "bilateral"
+        self.use_iterate = self.bilateral and solver.friction_lambda == "iterate"
+        self._m_alpha = 0.0
+        self._m_hs = 0.0
+        self._lam = np.zeros(4)        # normal force, + compression (last step)
+        self._lam_fric = np.zeros(4)   # what the friction uses during the step
+        self._ref = np.zeros(8)
+        self._q = np.zeros(8)
+        self._qd = np.zeros(8)
+        self._jac = np.zeros((8, 8))
+        self._cq = np.zeros((4, 8))
+        self._gg = np.zeros((3, 4))
+        self._t = 0.0
+        self._built = False
+
+    # -- model ---------------------------------------------------------------
+    def _build(self, q0: np.ndarray, qd0: np.ndarray) -> None:
+        import exudyn as exu
+        from exudyn.itemInterface import (
+            MarkerNodeCoordinates,
+            NodeGenericODE2,
+            NodeRigidBodyEP,
+            ObjectConnectorCoordinateVector,
+            ObjectGenericODE2,
+            ObjectRigidBody,
+        )
+
+        p = self.params
+        self.SC = exu.SystemContainer()
+        mbs = self.mbs = self.SC.AddSystem()
+        self._ref[:7] = q0[:7]
+        n_rb = mbs.AddNode(NodeRigidBodyEP(referenceCoordinates=list(q0[:7]),
+                                           initialVelocities=list(qd0[:7])))
+        n_al = mbs.AddNode(NodeGenericODE2(numberOfODE2Coordinates=1, referenceCoordinates=[0.0],
+                                           initialCoordinates=[float(q0[7])],
+                                           initialCoordinates_t=[float(qd0[7])]))
+        ix, iy, iz = p.inertia
+        mbs.AddObject(ObjectRigidBody(mass=p.mass, inertia=[ix, iy, iz, 0.0, 0.0, 0.0],
+                                      nodeNumber=n_rb))
+        mass = np.zeros((8, 8))
+        mass[7, 7] = p.i_alpha
+        # keep references to the user functions (GetObject returns dicts)
+        self._uf_force = self._force_uf
+        self._uf_force_jac = self._force_jac_uf
+        self.o_force = mbs.AddObject(ObjectGenericODE2(
+            nodeNumbers=[n_rb, n_al], massMatrix=mass, forceUserFunction=self._uf_force,
+            jacobianUserFunction=self._uf_force_jac))
+        self.o_con = None
+        if self.bilateral:
+            m0 = mbs.AddMarker(MarkerNodeCoordinates(nodeNumber=n_rb))
+            m1 = mbs.AddMarker(MarkerNodeCoordinates(nodeNumber=n_al))
+            self._uf_con = self._constraint_uf
+            self._uf_con_jac = self._constraint_jac_uf
+            self.o_con = mbs.AddObject(ObjectConnectorCoordinateVector(
+                markerNumbers=[m0, m1], scalingMarker0=np.zeros((4, 7)),
+                scalingMarker1=np.zeros((4, 1)), constraintUserFunction=self._uf_con,
+                jacobianUserFunction=self._uf_con_jac))
+        mbs.Assemble()
+        if self.use_iterate:
+            self._ae_index = np.array(mbs.systemData.GetObjectLTGAE(self.o_con), dtype=int)
+        self.n_rb, self.n_al = n_rb, n_al
+
+        s = self.settings = exu.SimulationSettings()
+        ti = s.timeIntegration
+        ti.numberOfSteps = 1
+        ti.endTime = self.dt
+        ti.adaptiveStep = False
+        ti.automaticStepSize = False
+        ti.verboseMode = 0
+        ti.generalizedAlpha.spectralRadius = float(self.solver.rho_inf)
+        ti.generalizedAlpha.computeInitialAccelerations = True
+        ti.newton.relativeTolerance = float(self.solver.newton_tol)
+        ti.newton.maxIterations = int(self.solver.max_iterations)
+        ti.newton.useModifiedNewton = bool(self.solver.extra.get("modified_newton", True))
+        s.solutionSettings.writeSolutionToFile = False
+        s.solutionSettings.sensorsWritePeriod = 1e30
+        s.displayComputationTime = False
+        s.displayStatistics = False
+        s.linearSolverType = exu.LinearSolverType.EXUdense
+        self.exu = exu
+        self.solver_obj = exu.MainSolverImplicitSecondOrder()
+        self._built = True
+
+    def _full_q(self, q, q_t) -> None:
+        self._q[:] = q
+        self._q += self._ref
+        self._qd[:] = q_t
+
+    def _friction_lam(self, mbs) -> np.ndarray | None:
+        if not self.bilateral:
+            return None
+        if self.use_iterate:
+            ae = mbs.systemData.GetAECoordinates()
+            self._lam_fric[:] = -np.asarray(ae)[self._ae_index]
+        return self._lam_fric
+
+    def _force_uf(self, mbs, t, item, q, q_t):
+        self._full_q(q, q_t)
+        m = self.model
+        m.evaluate(self._q, self._qd, self._m_alpha, self._m_hs, self._friction_lam(mbs))
+        return m._Q
+
+    def _force_jac_uf(self, mbs, t, item, q, q_t, f_ode2, f_ode2_t):
+        self._full_q(q, q_t)
+        m = self.model
+        m.evaluate(self._q, self._qd, self._m_alpha, self._m_hs, self._friction_lam(mbs))
+        np.multiply(m._dQq, -f_ode2, out=self._jac)
+        self._jac -= f_ode2_t * m._dQqd
+        return self._jac
+
+    def _constraint_uf(self, mbs, t, item, q, q_t, velocity_level):
+        self._q[:] = q  # includes the reference coordinates
+        dist, cq = self.model.constraint_fast(self._q)
+        if velocity_level:
+            return cq @ np.asarray(q_t)
+        return dist
+
+    def _constraint_jac_uf(self, mbs, t, item, q, q_t, velocity_level):
+        self._q[:] = q
+        _, cq = self.model.constraint_fast(self._q)
+        self._cq[:] = cq
+        return self._cq
+
+    # -- state ---------------------------------------------------------------
+    def _coordinates(self) -> tuple[np.ndarray, np.ndarray]:
+        mbs, exu = self.mbs, self.exu
+        q = np.empty(8)
+        qd = np.empty(8)
+        q[:7] = mbs.GetNodeOutput(self.n_rb, exu.OutputVariableType.Coordinates)
+        q[:7] += self._ref[:7]
+        q[7] = np.ravel(mbs.GetNodeOutput(self.n_al, exu.OutputVariableType.Coordinates))[0]
+        qd[:7] = mbs.GetNodeOutput(self.n_rb, exu.OutputVariableType.Coordinates_t)
+        qd[7] = np.ravel(mbs.GetNodeOutput(self.n_al, exu.OutputVariableType.Coordinates_t))[0]
+        return q, qd
+
+    def _state(self, q: np.ndarray, qd: np.ndarray) -> SledState:
+        g_global_nb(q[3:7], self._gg)
+        return SledState(t=self._t, pos=q[:3].copy(), quat=q[3:7].copy(), vel=qd[:3].copy(),
+                         omega=self._gg @ qd[3:7], alpha=float(q[7]), alpha_dot=float(qd[7]))
+
+    def _diagnostics(self, q, qd, iterations: int, wall: float) -> StepDiagnostics:
+        m = self.model
+        m.evaluate(q, qd, self._m_alpha, self._m_hs, self._lam if self.bilateral else None,
+                   want_jac=False)
+        sc = m.last_scalars()
+        lam = self._lam.copy() if self.bilateral else m.normal_force_values()
+        cm = m.cm_query(q)
+        beyond = sc[:, S_BEYOND] > 0.5
+        extra = {"tension": float(np.count_nonzero(lam < 0.0)),
+                 "query_failures": float(np.count_nonzero(sc[:, S_ITER] < 0.0)),
+                 "cm_gap": float(cm[OUT_DIST])}
+        diag = StepDiagnostics(lam=lam, delta=sc[:, S_DELTA].copy(), iterations=int(iterations),
+                               step_wall=wall, energy=m.energy(q, qd), s=float(cm[OUT_S]),
+                               u=float(cm[OUT_U]), contact_s=sc[:, S_S].copy(),
+                               contact_u=sc[:, S_U].copy(), gap=sc[:, S_DIST].copy(),
+                               beyond_wall=beyond, extra=extra)
+        self._check(q, qd, beyond, cm, diag)
+        return diag
+
+    def _check(self, q, qd, beyond, cm, diag) -> None:
+        total = float(q.sum() + qd.sum() + diag.lam.sum() + diag.energy)
+        if not math.isfinite(total):
+            raise NonFiniteState("state or normal forces not finite", self._t, diag.s)
+        if beyond.any():
+            k = int(np.argmax(beyond)) + 1
+            raise LeftTrack(f"contact {k} beyond the wall top", self._t, diag.s)
+        if not abs(cm[OUT_DIST]) <= MAX_CM_DISTANCE:
+            raise LeftTrack(f"centre of mass {cm[OUT_DIST]:.2f} m from the surface", self._t,
+                            diag.s)
+
+    # -- Stepper -------------------------------------------------------------
+    def reset(self) -> tuple[SledState, StepDiagnostics]:
+        """Build the Exudyn system at the corrected start state and return it."""
+        q0, qd0 = initial_state(self.model, self.surface, self.start)
+        self._t = 0.0
+        self._m_alpha = self._m_hs = 0.0
+        self._lam[:] = 0.0
+        self._lam_fric[:] = 0.0
+        self._build(q0, qd0)
+        if self.bilateral:
+            self._lam[:] = self._static_lambda(q0, qd0)
+            self._lam_fric[:] = self._lam
+        try:
+            with _quiet_stdio():
+                self.solver_obj.InitializeSolver(self.mbs, self.settings)
+        except Exception as exc:  # Exudyn raises RuntimeError / its own types
+            raise SolverFailure(f"Exudyn could not initialize: {exc}", 0.0) from exc
+        self.model.reset_warm(q0)
+        self.model._cm_warm[:] = self.model.cm_query(q0)[12:14]
+        diag = self._diagnostics(q0, qd0, 0, 0.0)
+        return self._state(q0, qd0), diag
+
+    def _static_lambda(self, q, qd) -> np.ndarray:
+        """Multipliers of eq. 3.16 at the initial state (least squares, friction neglected):
+        a start value for the friction's normal forces."""
+        from .kinematics import rigid_mass_matrix, rigid_quadratic_velocity
+
+        m = self.model
+        p = self.params
+        f = m.generalized_forces(q, qd, 0.0, 0.0, np.zeros(4))
+        f[3:7] += rigid_quadratic_velocity(q[3:7], qd[3:7], p.inertia)
+        mm = np.zeros((8, 8))
+        mm[:7, :7] = rigid_mass_matrix(q[3:7], p.mass, p.inertia)
+        mm[7, 7] = p.i_alpha
+        _, cq = m.constraint(q)
+        e = q[3:7]
+        ce = np.zeros((1, 8))
+        ce[0, 3:7] = 2.0 * e
+        a = np.vstack([cq, ce])
+        na = a.shape[0]
+        big = np.zeros((8 + na, 8 + na))
+        big[:8, :8] = mm
+        big[:8, 8:] = a.T
+        big[8:, :8] = a
+        rhs = np.zeros(8 + na)
+        rhs[:8] = f
+        rhs[8:8 + 4] = -m.constraint_gamma(q, qd)
+        rhs[-1] = -2.0 * qd[3:7] @ qd[3:7]
+        sol = np.linalg.lstsq(big, rhs, rcond=None)[0]
+        # a supporting contact pushes along +n: the multiplier of C = (p - c) . n is negative
+        return -sol[8:12]
+
+    def step(self, m_alpha: float, m_hs: float) -> tuple[SledState, StepDiagnostics]:
+        """Advance by dt with M_alpha (N m, on alpha) and M_HS (N m, about body z')."""
+        if not self._built:
+            raise RuntimeError("call reset() before step()")
+        if not (np.isfinite(m_alpha) and np.isfinite(m_hs)):
+            raise NonFiniteState(f"steering input not finite ({m_alpha}, {m_hs})", self._t)
+        self._m_alpha, self._m_hs = float(m_alpha), float(m_hs)
+        sol = self.solver_obj
+        it = sol.it
+        n0 = it.newtonStepsCount
+        it.startTime = self._t
+        it.endTime = self._t + self.dt
+        t0 = time.perf_counter()
+        try:
+            with _quiet_stdio():
+                ok = sol.SolveSteps(self.mbs, self.settings)
+        except Exception as exc:
+            raise SolverFailure(f"Exudyn raised: {exc}", self._t, self._last_s()) from exc
+        wall = time.perf_counter() - t0
+        if ok is False:
+            raise SolverFailure(f"Newton did not converge: {sol.GetErrorString()}", self._t,
+                                self._last_s())
+        self._t += self.dt
+        q, qd = self._coordinates()
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+            raise NonFiniteState("coordinates not finite", self._t, self._last_s())
+        if self.bilateral:
+            lam_exu = self.mbs.GetObjectOutput(self.o_con, self.exu.OutputVariableType.Force)
+            self._lam[:] = -np.asarray(lam_exu)
+            self._lam_fric[:] = self._lam
+        iters = int(it.newtonStepsCount - n0)
+        return self._state(q, qd), self._diagnostics(q, qd, iters, wall)
+
+    def _last_s(self) -> float:
+        return float(self.model._cm_warm[0])

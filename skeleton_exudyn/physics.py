@@ -1,0 +1,780 @@
+"""The sled model (thesis chapter 3): the one source of truth both solvers call.
+
+Coordinates ``q = (x, y, z, e0, e1, e2, e3, alpha)`` (8,): centre of mass in N (m), Euler
+parameters B -> N (scalar first) and the runner angle alpha (rad). Contacts k = 0..3 are
+1 left-front, 2 right-front, 3 left-rear, 4 right-rear, at body positions
+
+    b_k(alpha) = (sx_k a cos(alpha/2), sy_k b, -c + sz_k a sin(alpha/2)),
+    sx = (+, +, -, -), sy = (+, -, +, -), sz = (+, -, -, +),
+
+so a positive alpha lifts contacts 1 and 4 and presses 2 and 3 (Fig. 3.4).
+
+Per contact, the track surface's closest point c_k with normal n_k (out of the ice) gives the
+gap C_k = (p_k - c_k) . n_k and its exact gradient C_q = n_k^T J_k with J_k = dp_k/dq (3, 8)
+(rotation part -R b~ G_local, zero along e). Two contact formulations share this geometry:
+
+- ``bilateral`` (thesis): C_k = 0 is a constraint, the normal force is its multiplier;
+- ``compliant``: N_k = smax(k_n pen + c_n r(pen) pen_rate), pen = -C_k, one-sided and C1.
+
+Friction per contact (normal force N_k: compliant N, bilateral |lambda_k|, thesis sign rule):
+longitudinal -mu_k N_k sg(v_long) t_k and lateral -sat(C_s,k delta_k) N_k l_k with the runner
+direction t_k (body x' turned by the effective steer psi_k, projected on the tangent plane),
+l_k = n_k x t_k and delta_k = atan2(v_lat, v_long). sg is a smooth sign (|v_long| >> 5 cm/s
+gives 1, so a sled that stops does not get pushed backwards). Drag at the centre of mass,
+gravity, M_alpha on alpha, M_HS about body z' and the frame torsion on alpha complete Q.
+
+Units SI throughout; angles in rad.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .kinematics import g_local_nb, rotation_nb
+from .params import G, SledParams
+
+NQ = 8
+SX = np.array([1.0, 1.0, -1.0, -1.0])
+SY = np.array([1.0, -1.0, 1.0, -1.0])
+SZ = np.array([1.0, -1.0, -1.0, 1.0])
+
+PEN_RAMP = 5.0e-4   # m: contact damping ramps in over the first 0.5 mm of penetration
+FORCE_BLEND = 20.0  # N: half width of the quadratic blend of the normal-force smooth max
+V_EPS = 0.05        # m/s: speed scale of the smooth sign of the longitudinal friction
+SAT_BLEND = 0.1     # fraction of the lateral saturation bound used for its C1 blend
+
+# parameter vector layout of the kernels
+(P_M, P_G, P_IXX, P_IYY, P_IZZ, P_IA, P_A, P_B, P_C, P_MUF, P_MUR, P_CSF, P_CSR, P_SAT,
+ P_DRAG, P_KF, P_CF, P_TOE, P_KN, P_CN, P_RAMP, P_BLEND, P_VEPS) = range(23)
+N_PRM = 23
+
+# per-contact scalar layout (S array, (4, N_SC))
+(S_DIST, S_S, S_W, S_U, S_BEYOND, S_DELTA, S_VLONG, S_VLAT, S_ITER, S_PEN_RATE) = range(10)
+N_SC = 10
+
+MODE_COMPLIANT, MODE_BILATERAL = 0, 1
+
+
+# ---------------------------------------------------------------- scalar laws (C1)
+
+@njit(cache=True)
+def smooth_max0_nb(x: float, eps: float) -> tuple[float, float]:
+    """max(0, x) with a quadratic blend over |x| < eps: value and derivative."""
+    if x <= -eps:
+        return 0.0, 0.0
+    if x >= eps:
+        return x, 1.0
+    return (x + eps) * (x + eps) / (4.0 * eps), (x + eps) / (2.0 * eps)
+
+
+@njit(cache=True)
+def smooth_max0_integral_nb(x: float, eps: float) -> float:
+    """Integral of smooth_max0 from -inf to x (potential of the spring part)."""
+    if x <= -eps:
+        return 0.0
+    if x < eps:
+        return (x + eps) ** 3 / (12.0 * eps)
+    return 2.0 * eps * eps / 3.0 + 0.5 * (x * x - eps * eps)
+
+
+@njit(cache=True)
+def damping_ramp_nb(pen: float, width: float) -> tuple[float, float]:
+    """Damping weight r(pen) rising 0 -> 1 over pen in [0, width] (smoothstep), and r'."""
+    if pen <= 0.0:
+        return 0.0, 0.0
+    if pen >= width:
+        return 1.0, 0.0
+    f = pen / width
+    return f * f * (3.0 - 2.0 * f), 6.0 * f * (1.0 - f) / width
+
+
+@njit(cache=True)
+def saturate_nb(x: float, bound: float, blend: float) -> tuple[float, float]:
+    """x limited to |x| <= bound, C1 (quadratic blend over bound -+ blend): value, slope."""
+    ax = abs(x)
+    sg = 1.0 if x >= 0.0 else -1.0
+    lo = bound - blend
+    if ax <= lo:
+        return x, 1.0
+    if ax >= bound + blend:
+        return sg * bound, 0.0
+    d = ax - lo
+    return sg * (ax - d * d / (4.0 * blend)), 1.0 - d / (2.0 * blend)
+
+
+@njit(cache=True)
+def normal_law_nb(pen: float, pen_rate: float, kn: float, cn: float, ramp: float,
+                  blend: float) -> tuple[float, float, float]:
+    """Compliant normal force N (N) and its partials dN/dpen, dN/dpen_rate."""
+    r, dr = damping_ramp_nb(pen, ramp)
+    x = kn * pen + cn * r * pen_rate
+    n, dn = smooth_max0_nb(x, blend)
+    return n, dn * (kn + cn * dr * pen_rate), dn * cn * r
+
+
+# ---------------------------------------------------------------- contact kinematics
+
+@njit(cache=True)
+def _cross(a, b, out):
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+
+
+_KERNELS: dict = {}
+
+
+def kinematics_kernel(query):
+    """The contact kinematics kernel compiled for one surface query kernel.
+
+    The query is bound at compile time (passed as an argument, numba would type it again on
+    every call, about 7 us). One kernel per query function, built once per process.
+    """
+    kern = _KERNELS.get(query)
+    if kern is None:
+        kern = _KERNELS[query] = _kinematics_factory(query)
+    return kern
+
+
+def _kinematics_factory(query):
+    @njit(cache=True)
+    def contact_kinematics_nb(arrays, q, qd, prm, warm, rot, gl, P, V, Nn, Cc, T, L, J, S, qout):
+        """Positions, velocities, Jacobians and surface frames of the four runner ends.
+
+        query(arrays, x0, x1, x2, s0, w0, out) -> int is the surface's closest-point kernel;
+        warm (4, 2) holds the (s, w) start of each contact and is updated. Outputs (4, ...):
+        P, V points/velocities (m, m/s), Nn normals, Cc closest points, T, L runner and lateral
+        directions in the tangent plane, J (4, 3, 8) = dp/dq, S scalars (see S_* layout).
+        """
+        e = q[3:7]
+        rotation_nb(e, rot)
+        g_local_nb(e, gl)
+        a, b, c, toe = prm[P_A], prm[P_B], prm[P_C], prm[P_TOE]
+        alpha = q[7]
+        ca, sa = np.cos(0.5 * alpha), np.sin(0.5 * alpha)
+        wb = np.zeros(3)
+        for i in range(3):
+            acc = 0.0
+            for j in range(4):
+                acc += gl[i, j] * qd[3 + j]
+            wb[i] = acc
+        bk = np.zeros(3)
+        dbk = np.zeros(3)
+        tmp = np.zeros(3)
+        mt = np.zeros((3, 4))
+        for k in range(4):
+            sx, sy, sz = SX[k], SY[k], SZ[k]
+            bk[0] = sx * a * ca
+            bk[1] = sy * b
+            bk[2] = -c + sz * a * sa
+            dbk[0] = -0.5 * sx * a * sa
+            dbk[1] = 0.0
+            dbk[2] = 0.5 * sz * a * ca
+            # p = r + R b ; v = r_dot + R (w_B x b + b' alpha_dot)
+            _cross(wb, bk, tmp)
+            for i in range(3):
+                tmp[i] += dbk[i] * qd[7]
+            for i in range(3):
+                pi = q[i]
+                vi = qd[i]
+                for j in range(3):
+                    pi += rot[i, j] * bk[j]
+                    vi += rot[i, j] * tmp[j]
+                P[k, i] = pi
+                V[k, i] = vi
+            # J = [I3, -R b~ G_l, R b']
+            # b~ G_l: rows (b~)_i . G_l columns; b~ = [[0,-b2,b1],[b2,0,-b0],[-b1,b0,0]]
+            for j in range(4):
+                mt[0, j] = -bk[2] * gl[1, j] + bk[1] * gl[2, j]
+                mt[1, j] = bk[2] * gl[0, j] - bk[0] * gl[2, j]
+                mt[2, j] = -bk[1] * gl[0, j] + bk[0] * gl[1, j]
+            for i in range(3):
+                for j in range(8):
+                    J[k, i, j] = 0.0
+                J[k, i, i] = 1.0
+                for j in range(4):
+                    acc = 0.0
+                    for m in range(3):
+                        acc += rot[i, m] * mt[m, j]
+                    J[k, i, 3 + j] = -acc
+                acc = 0.0
+                for m in range(3):
+                    acc += rot[i, m] * dbk[m]
+                J[k, i, 7] = acc
+            it = query(arrays, P[k, 0], P[k, 1], P[k, 2], warm[k, 0], warm[k, 1], qout)
+            dist = 0.0
+            for i in range(3):
+                Cc[k, i] = qout[i]
+                Nn[k, i] = qout[3 + i]
+            for i in range(3):
+                dist += (P[k, i] - Cc[k, i]) * Nn[k, i]
+            warm[k, 0] = qout[12]
+            warm[k, 1] = qout[13]
+            # runner direction: body x' turned by psi about z', projected on the tangent plane
+            psi = toe * alpha if k < 2 else -toe * alpha
+            cp, sp = np.cos(psi), np.sin(psi)
+            dn = 0.0
+            for i in range(3):
+                tmp[i] = rot[i, 0] * cp + rot[i, 1] * sp
+                dn += tmp[i] * Nn[k, i]
+            nt = 0.0
+            for i in range(3):
+                tmp[i] -= dn * Nn[k, i]
+                nt += tmp[i] * tmp[i]
+            nt = np.sqrt(nt)
+            for i in range(3):
+                T[k, i] = tmp[i] / nt
+            L[k, 0] = Nn[k, 1] * T[k, 2] - Nn[k, 2] * T[k, 1]
+            L[k, 1] = Nn[k, 2] * T[k, 0] - Nn[k, 0] * T[k, 2]
+            L[k, 2] = Nn[k, 0] * T[k, 1] - Nn[k, 1] * T[k, 0]
+            vlong = 0.0
+            vlat = 0.0
+            vn = 0.0
+            for i in range(3):
+                vlong += V[k, i] * T[k, i]
+                vlat += V[k, i] * L[k, i]
+                vn += V[k, i] * Nn[k, i]
+            S[k, S_DIST] = dist
+            S[k, S_S] = qout[12]
+            S[k, S_W] = qout[13]
+            S[k, S_U] = qout[14]
+            S[k, S_BEYOND] = qout[16]
+            S[k, S_DELTA] = np.arctan2(vlat, vlong)
+            S[k, S_VLONG] = vlong
+            S[k, S_VLAT] = vlat
+            S[k, S_ITER] = it
+            S[k, S_PEN_RATE] = -vn
+
+    return contact_kinematics_nb
+
+
+@njit(cache=True)
+def _add_jt_f(J, k, f, Q):
+    """Q += J_k^T f (f (3,))."""
+    for j in range(8):
+        acc = 0.0
+        for i in range(3):
+            acc += J[k, i, j] * f[i]
+        Q[j] += acc
+
+
+@njit(cache=True)
+def _add_jt_a_j(J, k, A, M):
+    """M += J_k^T A J_k (A (3, 3))."""
+    aj = np.zeros((3, 8))
+    for i in range(3):
+        for j in range(8):
+            acc = 0.0
+            for m in range(3):
+                acc += A[i, m] * J[k, m, j]
+            aj[i, j] = acc
+    for r in range(8):
+        for j in range(8):
+            acc = 0.0
+            for i in range(3):
+                acc += J[k, i, r] * aj[i, j]
+            M[r, j] += acc
+
+
+@njit(cache=True)
+def forces_nb(q, qd, prm, m_alpha, m_hs, lam, mode, rot, gl, V, Nn, T, L, J, S,
+              Q, dQq, dQqd, Nf, dNq, dNqd, W, want_jac):
+    """Generalized applied forces Q (8,) and their main-term Jacobians dQ/dq, dQ/dqd (8, 8).
+
+    mode MODE_COMPLIANT: normal forces from the compliant law (Nf, dNq, dNqd (4, 8) written);
+    MODE_BILATERAL: the normal forces are the constraints' multipliers; friction uses |lam|.
+    W (8, 4) = dQ_friction / dN_k (thesis eq. 3.12). Geometric terms (dJ/dq, dn/dq) are left
+    out of the Jacobians: they are small against the stiffness and damping terms, and only
+    Newton's convergence rate depends on them.
+    """
+    for i in range(8):
+        Q[i] = 0.0
+        for j in range(8):
+            dQq[i, j] = 0.0
+            dQqd[i, j] = 0.0
+    m, g = prm[P_M], prm[P_G]
+    Q[2] -= m * g
+    # drag at the centre of mass
+    cd = prm[P_DRAG]
+    sp = np.sqrt(qd[0] * qd[0] + qd[1] * qd[1] + qd[2] * qd[2])
+    for i in range(3):
+        Q[i] -= cd * sp * qd[i]
+    if want_jac and sp > 0.0:
+        for i in range(3):
+            for j in range(3):
+                dQqd[i, j] -= cd * qd[i] * qd[j] / sp
+            dQqd[i, i] -= cd * sp
+    # alpha: steering moment and frame torsion
+    Q[7] += m_alpha - prm[P_KF] * q[7] - prm[P_CF] * qd[7]
+    dQq[7, 7] -= prm[P_KF]
+    dQqd[7, 7] -= prm[P_CF]
+    # head steering moment about body z': Q_e = G_l(e)^T (0, 0, M_hs), linear in e
+    for j in range(4):
+        Q[3 + j] += gl[2, j] * m_hs
+    if want_jac:
+        # G_l row 2 = 2 (-e3, e2, -e1, e0): d/de
+        dQq[3, 6] -= 2.0 * m_hs
+        dQq[4, 5] += 2.0 * m_hs
+        dQq[5, 4] -= 2.0 * m_hs
+        dQq[6, 3] += 2.0 * m_hs
+    f = np.zeros(3)
+    wf = np.zeros(3)
+    a3 = np.zeros((3, 3))
+    nj = np.zeros(8)
+    for k in range(4):
+        mu = prm[P_MUF] if k < 2 else prm[P_MUR]
+        cs = prm[P_CSF] if k < 2 else prm[P_CSR]
+        vlong, vlat = S[k, S_VLONG], S[k, S_VLAT]
+        for j in range(8):
+            acc = 0.0
+            for i in range(3):
+                acc += Nn[k, i] * J[k, i, j]
+            nj[j] = acc
+        if mode == MODE_COMPLIANT:
+            pen = -S[k, S_DIST]
+            nk, dnp, dnr = normal_law_nb(pen, S[k, S_PEN_RATE], prm[P_KN], prm[P_CN],
+                                         prm[P_RAMP], prm[P_BLEND])
+            for j in range(8):
+                dNq[k, j] = -dnp * nj[j]
+                dNqd[k, j] = -dnr * nj[j]
+        else:
+            nk = abs(lam[k])
+            for j in range(8):
+                dNq[k, j] = 0.0
+                dNqd[k, j] = 0.0
+        Nf[k] = nk
+        ve2 = prm[P_VEPS] * prm[P_VEPS]
+        vs = np.sqrt(vlong * vlong + ve2)
+        sg = vlong / vs
+        dsg = ve2 / (vs * vs * vs)
+        sat, dsat = saturate_nb(cs * S[k, S_DELTA], prm[P_SAT], SAT_BLEND * prm[P_SAT])
+        # friction per unit normal force (direction of W's column)
+        for i in range(3):
+            wf[i] = -mu * sg * T[k, i] - sat * L[k, i]
+            f[i] = wf[i] * nk
+        for j in range(8):
+            acc = 0.0
+            for i in range(3):
+                acc += J[k, i, j] * wf[i]
+            W[j, k] = acc
+        if mode == MODE_COMPLIANT:
+            for i in range(3):
+                f[i] += nk * Nn[k, i]
+        _add_jt_f(J, k, f, Q)
+        if not want_jac:
+            continue
+        if mode == MODE_COMPLIANT:
+            # (J^T (n + wf)) (x) dN/dq and dN/dqd
+            for r in range(8):
+                col = W[r, k] + nj[r]
+                for j in range(8):
+                    dQq[r, j] += col * dNq[k, j]
+                    dQqd[r, j] += col * dNqd[k, j]
+        # velocity dependence of the friction directions: d delta/dv and d sg/dv
+        v2 = vlong * vlong + vlat * vlat + 1e-12
+        for i in range(3):
+            dd_i = (vlong * L[k, i] - vlat * T[k, i]) / v2
+            for m2 in range(3):
+                a3[m2, i] = -nk * (mu * dsg * T[k, m2] * T[k, i] + dsat * cs * L[k, m2] * dd_i)
+        _add_jt_a_j(J, k, a3, dQqd)
+
+
+@njit(cache=True)
+def energy_nb(q, qd, prm, S, mode):
+    """Total energy, J: kinetic (translation, rotation, alpha), gravity (z = 0), frame spring
+    and, for the compliant contact, the potential of the spring part of the normal law."""
+    gl = np.zeros((3, 4))
+    g_local_nb(q[3:7], gl)
+    e = 0.5 * prm[P_M] * (qd[0] * qd[0] + qd[1] * qd[1] + qd[2] * qd[2])
+    for i in range(3):
+        w = 0.0
+        for j in range(4):
+            w += gl[i, j] * qd[3 + j]
+        e += 0.5 * prm[P_IXX + i] * w * w
+    e += 0.5 * prm[P_IA] * qd[7] * qd[7] + prm[P_M] * prm[P_G] * q[2]
+    e += 0.5 * prm[P_KF] * q[7] * q[7]
+    if mode == MODE_COMPLIANT:
+        kn = prm[P_KN]
+        for k in range(4):
+            e += smooth_max0_integral_nb(kn * -S[k, S_DIST], prm[P_BLEND]) / kn
+    return e
+
+
+# ---------------------------------------------------------------- surface access
+
+def surface_kernel(surface, mode: str = "smooth"):
+    """The numba query kernel and its array tuple of a track surface.
+
+    ``mode`` "smooth": ``closest_point_nb`` (closest point on the bicubic surface);
+    "centroid": ``centroid_lookup_nb`` (the thesis's nearest triangle centroid).
+    Both share the signature ``f(arrays, x0, x1, x2, s0, w0, out) -> int``.
+    """
+    name = "closest_point_nb" if mode == "smooth" else "centroid_lookup_nb"
+    fn = getattr(surface, name, None)
+    if fn is None:
+        fn = getattr(sys.modules[type(surface).__module__], name, None)
+    if fn is None:
+        raise ValueError(f"surface {type(surface).__name__} has no {name} kernel")
+    arrays = getattr(surface, "centroid_arrays" if mode == "centroid" else "arrays", None)
+    if arrays is None:
+        arrays = surface.arrays
+    return fn, arrays
+
+
+# ---------------------------------------------------------------- the model
+
+@dataclass
+class Contacts:
+    """Kinematics of the four runner ends at one (q, qd); arrays (4, ...) in frame N.
+
+    p, v : points (m) and velocities (m/s).  n : surface normals (out of the ice).
+    c : closest surface points, m.  dist : signed gaps (p - c) . n, m (+ above the ice).
+    J : (4, 3, 8) dp/dq.  t, l : runner and lateral directions in the tangent plane.
+    delta : slip angles, rad.  v_long, v_lat : m/s.  s, w, u : surface coordinates, m.
+    beyond : bool, the closest point was clamped at the wall top.
+    """
+
+    p: np.ndarray
+    v: np.ndarray
+    n: np.ndarray
+    c: np.ndarray
+    dist: np.ndarray
+    J: np.ndarray
+    t: np.ndarray
+    l: np.ndarray
+    delta: np.ndarray
+    v_long: np.ndarray
+    v_lat: np.ndarray
+    s: np.ndarray
+    w: np.ndarray
+    u: np.ndarray
+    beyond: np.ndarray
+
+
+def param_vector(params: SledParams, contact_stiffness: float,
+                 contact_damping: float) -> np.ndarray:
+    """The kernels' parameter vector (N_PRM,) from SledParams and the contact law."""
+    prm = np.zeros(N_PRM)
+    ixx, iyy, izz = params.inertia
+    prm[[P_M, P_G, P_IXX, P_IYY, P_IZZ, P_IA]] = (params.mass, G, ixx, iyy, izz,
+                                                  params.i_alpha)
+    prm[[P_A, P_B, P_C]] = params.a, params.b, params.c
+    prm[[P_MUF, P_MUR, P_CSF, P_CSR, P_SAT]] = (params.mu_front, params.mu_rear,
+                                                 params.cs_front, params.cs_rear,
+                                                 params.lateral_saturation)
+    prm[P_DRAG] = 0.5 * params.cd * params.area * params.air_density
+    prm[[P_KF, P_CF, P_TOE]] = params.frame_stiffness, params.frame_damping, params.toe_per_alpha
+    prm[[P_KN, P_CN]] = contact_stiffness, contact_damping
+    prm[[P_RAMP, P_BLEND, P_VEPS]] = PEN_RAMP, FORCE_BLEND, V_EPS
+    return prm
+
+
+def body_points(params: SledParams, alpha: float = 0.0) -> np.ndarray:
+    """Runner-end positions b_k(alpha) (4, 3) in frame B, m."""
+    a, b, c = params.a, params.b, params.c
+    return np.column_stack([SX * a * np.cos(alpha / 2), SY * b,
+                            -c + SZ * a * np.sin(alpha / 2)])
+
+
+class SledModel:
+    """The sled on one track surface: contact geometry, force laws, Jacobians, energy.
+
+    params : SledParams.  surface : track surface with a closest-point kernel
+    (``track_builder.surface.Surface``).  contact : "compliant" or "bilateral".
+    surface_mode : "smooth" or "centroid".  contact_stiffness (N/m), contact_damping (N s/m):
+    compliant law per runner end. Evaluations are cached on (q, qd): value and Jacobian
+    calls at the same state share one kinematics evaluation.
+    """
+
+    nq: int = NQ
+
+    def __init__(self, params: SledParams, surface, *, contact: str = "compliant",
+                 surface_mode: str = "smooth", contact_stiffness: float = 2.8e5,
+                 contact_damping: float = 2000.0, mesh=None) -> None:
+        if contact not in ("compliant", "bilateral"):
+            raise ValueError(f"contact must be 'compliant' or 'bilateral', got {contact!r}")
+        if surface_mode not in ("smooth", "centroid"):
+            raise ValueError(f"surface_mode must be 'smooth' or 'centroid', got {surface_mode!r}")
+        if not contact_stiffness > 0 or not contact_damping >= 0:
+            raise ValueError("contact_stiffness must be > 0 and contact_damping >= 0")
+        self.params, self.surface, self.mesh = params, surface, mesh
+        self.contact, self.surface_mode = contact, surface_mode
+        self.mode = MODE_COMPLIANT if contact == "compliant" else MODE_BILATERAL
+        self.contact_stiffness, self.contact_damping = contact_stiffness, contact_damping
+        self.prm = param_vector(params, contact_stiffness, contact_damping)
+        self.query, self.arrays = surface_kernel(mesh if surface_mode == "centroid"
+                                                 and mesh is not None else surface,
+                                                 surface_mode)
+        self._kinematics = kinematics_kernel(self.query)
+        self.warm = np.zeros((4, 2))
+        self._cm_warm = np.zeros(2)
+        # work buffers (no allocation in the hot path)
+        self._rot, self._gl = np.zeros((3, 3)), np.zeros((3, 4))
+        self._P, self._V, self._N = np.zeros((4, 3)), np.zeros((4, 3)), np.zeros((4, 3))
+        self._C, self._T, self._L = np.zeros((4, 3)), np.zeros((4, 3)), np.zeros((4, 3))
+        self._J, self._S = np.zeros((4, 3, 8)), np.zeros((4, N_SC))
+        self._qout = np.zeros(20)
+        self._Q, self._dQq, self._dQqd = np.zeros(8), np.zeros((8, 8)), np.zeros((8, 8))
+        self._Nf, self._dNq, self._dNqd = np.zeros(4), np.zeros((4, 8)), np.zeros((4, 8))
+        self._W = np.zeros((8, 4))
+        self._Cq = np.zeros((4, 8))
+        self._kin_key: bytes | None = None
+        self._force_key: tuple | None = None
+        self.kin_evaluations = 0
+
+    # -- kinematics ---------------------------------------------------------
+    def reset_warm(self, q: np.ndarray) -> None:
+        """Start the contact and CM queries from the station of the centre of mass."""
+        q = np.asarray(q, dtype=np.float64)
+        s, w = self._start_guess(q[:3])
+        self.warm[:, 0], self.warm[:, 1] = s, w
+        self.warm[:, 1] += SY * self.params.b
+        self._cm_warm[:] = s, w
+        self._kin_key = None
+        self._force_key = None
+
+    def _start_guess(self, x: np.ndarray) -> tuple[float, float]:
+        seed = getattr(self.surface, "seed", None)
+        if seed is not None:
+            sw = np.asarray(seed(np.asarray(x, dtype=np.float64).reshape(1, 3)))[0]
+            return float(sw[0]), float(sw[1])
+        grid = getattr(self.surface, "grid", None)
+        if grid is None:
+            return float(self._cm_warm[0]), float(self._cm_warm[1])
+        d = np.linalg.norm(grid.points - x, axis=2)
+        k, i = np.unravel_index(int(np.argmin(d)), d.shape)
+        return float(grid.s[k]), float(grid.w[i])
+
+    def _kin(self, q: np.ndarray, qd: np.ndarray) -> None:
+        key = q.tobytes() + qd.tobytes()
+        if key == self._kin_key:
+            return
+        self._kinematics(self.arrays, q, qd, self.prm, self.warm, self._rot, self._gl, self._P,
+                         self._V, self._N, self._C, self._T, self._L, self._J, self._S,
+                         self._qout)
+        self._kin_key = key
+        self._force_key = None
+        self.kin_evaluations += 1
+
+    def evaluate(self, q: np.ndarray, qd: np.ndarray, m_alpha: float = 0.0,
+                 m_hs: float = 0.0, lam: np.ndarray | None = None,
+                 want_jac: bool = True) -> None:
+        """Evaluate kinematics and forces into the internal buffers (cached on inputs)."""
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        qd = np.ascontiguousarray(qd, dtype=np.float64)
+        self._kin(q, qd)
+        lam_arr = _ZERO4 if lam is None else np.ascontiguousarray(lam, dtype=np.float64)
+        key = (m_alpha, m_hs, lam_arr.tobytes(), want_jac)
+        if key == self._force_key:
+            return
+        forces_nb(q, qd, self.prm, float(m_alpha), float(m_hs), lam_arr, self.mode, self._rot,
+                  self._gl, self._V, self._N, self._T, self._L, self._J, self._S, self._Q,
+                  self._dQq, self._dQqd, self._Nf, self._dNq, self._dNqd, self._W,
+                  bool(want_jac))
+        self._force_key = key
+
+    def contacts(self, q: np.ndarray, qd: np.ndarray) -> Contacts:
+        """Contact kinematics (copies) at (q, qd); updates ``warm``."""
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        qd = np.ascontiguousarray(qd, dtype=np.float64)
+        self._kin(q, qd)
+        S = self._S
+        return Contacts(p=self._P.copy(), v=self._V.copy(), n=self._N.copy(), c=self._C.copy(),
+                        dist=S[:, S_DIST].copy(), J=self._J.copy(), t=self._T.copy(),
+                        l=self._L.copy(), delta=S[:, S_DELTA].copy(),
+                        v_long=S[:, S_VLONG].copy(), v_lat=S[:, S_VLAT].copy(),
+                        s=S[:, S_S].copy(), w=S[:, S_W].copy(), u=S[:, S_U].copy(),
+                        beyond=S[:, S_BEYOND] > 0.5)
+
+    def constraint(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Gaps C (4,) in m and their gradient C_q (4, 8) = n_k^T J_k."""
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        self._kin(q, _ZERO8 if self._kin_key is None else self._cached_qd(q))
+        np.einsum("ki,kij->kj", self._N, self._J, out=self._Cq)
+        return self._S[:, S_DIST].copy(), self._Cq.copy()
+
+    def _cached_qd(self, q: np.ndarray) -> np.ndarray:
+        # reuse the cached evaluation when q matches (its qd does not change C or C_q)
+        key = self._kin_key
+        if key is not None and key[:64] == q.tobytes():
+            return np.frombuffer(key[64:], dtype=np.float64)
+        return _ZERO8
+
+    def constraint_fast(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """As :meth:`constraint`, returning the internal buffers (valid until the next call)."""
+        self._kin(q, self._cached_qd(q))
+        np.einsum("ki,kij->kj", self._N, self._J, out=self._Cq)
+        return self._S[:, S_DIST], self._Cq
+
+    def constraint_gamma(self, q: np.ndarray, qd: np.ndarray, h: float = 1e-6) -> np.ndarray:
+        """Convective term (C_q qd)_q qd (4,), m/s^2: central difference of C_q along qd."""
+        q = np.asarray(q, dtype=np.float64)
+        qd = np.asarray(qd, dtype=np.float64)
+        warm = self.warm.copy()
+        scale = h / max(1.0, float(np.linalg.norm(qd)))
+        _, cp = self.constraint(q + scale * qd)
+        self.warm[:] = warm
+        _, cm = self.constraint(q - scale * qd)
+        self.warm[:] = warm
+        self._kin_key = None
+        return (cp - cm) @ qd / (2.0 * scale)
+
+    # -- forces -------------------------------------------------------------
+    def normal_forces(self, q: np.ndarray, qd: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Compliant normal forces N (4,) in N and dN/dq, dN/dqd (4, 8)."""
+        if self.mode != MODE_COMPLIANT:
+            raise ValueError("normal_forces is defined for the compliant contact only")
+        self.evaluate(q, qd)
+        return self._Nf.copy(), self._dNq.copy(), self._dNqd.copy()
+
+    def generalized_forces(self, q: np.ndarray, qd: np.ndarray, m_alpha: float, m_hs: float,
+                           lam: np.ndarray | None = None) -> np.ndarray:
+        """All applied generalized forces Q (8,): N on x, y, z; N m on e and alpha.
+
+        For ``bilateral`` the friction uses |lam| (4,), lam = normal force (+ compression).
+        """
+        self._check_lam(lam)
+        self.evaluate(q, qd, m_alpha, m_hs, lam, want_jac=False)
+        return self._Q.copy()
+
+    def force_jacobians(self, q: np.ndarray, qd: np.ndarray, m_alpha: float, m_hs: float,
+                        lam: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """dQ/dq and dQ/dqd (8, 8), main terms (no dJ/dq, dn/dq geometric terms)."""
+        self._check_lam(lam)
+        self.evaluate(q, qd, m_alpha, m_hs, lam)
+        return self._dQq.copy(), self._dQqd.copy()
+
+    def friction_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """W (8, 4) = dQ_friction / dN_k (thesis eq. 3.12), friction directions at (q, qd)."""
+        self.evaluate(q, qd, 0.0, 0.0, _ONE4 if self.mode == MODE_BILATERAL else None,
+                      want_jac=False)
+        return self._W.copy()
+
+    def last_scalars(self) -> np.ndarray:
+        """Per-contact scalars (4, N_SC) of the last kinematics evaluation (a view; S_* layout)."""
+        return self._S
+
+    def normal_force_values(self) -> np.ndarray:
+        """Normal forces (4,) of the last evaluation, N (compliant law, or |lam|)."""
+        return self._Nf.copy()
+
+    def _check_lam(self, lam) -> None:
+        if self.mode == MODE_BILATERAL and lam is None:
+            raise ValueError("bilateral contact: pass lam (4,), the normal forces, N")
+
+    # -- energy and stations -------------------------------------------------
+    def energy(self, q: np.ndarray, qd: np.ndarray) -> float:
+        """Kinetic + gravity + frame spring (+ compliant contact spring) energy, J (z = 0)."""
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        qd = np.ascontiguousarray(qd, dtype=np.float64)
+        if self.mode == MODE_COMPLIANT:
+            self._kin(q, qd)
+        return float(energy_nb(q, qd, self.prm, self._S, self.mode))
+
+    def surface_point(self, x: np.ndarray, s0: float, w0: float) -> np.ndarray:
+        """Closest-point query record (20,) of point x (3,) started at (s0, w0)."""
+        out = np.zeros(20)
+        self.query(self.arrays, float(x[0]), float(x[1]), float(x[2]), float(s0), float(w0),
+                   out)
+        return out
+
+    def cm_station(self, q: np.ndarray) -> tuple[float, float]:
+        """Station s and lateral u (m) of the centre of mass projected on the surface."""
+        out = self.cm_query(q)
+        return float(out[12]), float(out[14])
+
+    def cm_query(self, q: np.ndarray) -> np.ndarray:
+        """Closest-point record (20,) of the centre of mass (warm-started; see the kernel)."""
+        out = self.surface_point(np.asarray(q[:3]), self._cm_warm[0], self._cm_warm[1])
+        self._cm_warm[:] = out[12], out[13]
+        return out
+
+
+_ZERO4 = np.zeros(4)
+_ONE4 = np.ones(4)
+_ZERO8 = np.zeros(8)
+
+
+# ---------------------------------------------------------------- initial state
+
+def static_gap(model: SledModel, normal: np.ndarray) -> float:
+    """Gap (m, negative = penetration) of each runner end under a quarter of the weight
+    component along ``normal`` (compliant); 0 for bilateral."""
+    if model.mode == MODE_BILATERAL:
+        return 0.0
+    load = model.params.mass * G * max(float(normal[2]), 0.0) / 4.0
+    return -load / model.contact_stiffness
+
+
+def initial_state(model: SledModel, surface, start) -> tuple[np.ndarray, np.ndarray]:
+    """Initial (q0, qd0) (8,) at ``start`` (StartSpec), section 4.3.1.
+
+    The centre of mass is put c above the surface point at (start.station, start.lateral),
+    body z' along the normal, x' along the track tangent turned by start.heading; a
+    Gauss-Newton iteration (pseudo-inverse) moves q onto the contacts (bilateral: C = 0;
+    compliant: the static penetration) and the unit quaternion. The velocity start.speed
+    along the track tangent is projected (pseudo-inverse) onto C_q qd = 0, e . e_dot = 0.
+    """
+    from .kinematics import from_matrix
+
+    evaluate = getattr(surface, "evaluate", None)
+    grid = getattr(surface, "grid", None)
+    if evaluate is not None:
+        guess = np.asarray(evaluate(np.array([start.station]), np.array([start.lateral])).point)[0]
+    elif grid is not None:
+        guess = _grid_point(grid, start.station, start.lateral)
+    else:
+        guess = np.array([start.station, start.lateral, 0.0])
+    out = model.surface_point(guess, start.station, start.lateral)
+    c, n, ts = out[0:3], out[3:6], out[6:9]
+    ts = ts - (ts @ n) * n
+    ts /= np.linalg.norm(ts)
+    ys = np.cross(n, ts)
+    ch, sh = np.cos(start.heading), np.sin(start.heading)
+    xb = ch * ts + sh * ys
+    yb = np.cross(n, xb)
+    rot = np.column_stack([xb, yb, n])
+    q = np.zeros(8)
+    q[3:7] = from_matrix(rot)
+    q[:3] = c + n * (model.params.c - static_gap(model, n))
+    model.reset_warm(q)
+    model._cm_warm[:] = out[12], out[13]
+    target = static_gap(model, n)
+    for _ in range(30):
+        dist, cq = model.constraint(q)
+        e = q[3:7]
+        r = np.concatenate([dist - target, [e @ e - 1.0]])
+        if np.max(np.abs(r)) < 1e-12:
+            break
+        a = np.vstack([cq, np.concatenate([np.zeros(3), 2.0 * e, [0.0]])])
+        q -= np.linalg.pinv(a) @ r
+    else:
+        raise ValueError(f"initial position did not converge at station {start.station} m")
+    q[3:7] /= np.linalg.norm(q[3:7])
+    # velocity along the track tangent at the centre of mass, projected
+    outc = model.cm_query(q)
+    tc = outc[6:9] - (outc[6:9] @ outc[3:6]) * outc[3:6]
+    tc /= np.linalg.norm(tc)
+    qd = np.zeros(8)
+    qd[:3] = start.speed * tc
+    _, cq = model.constraint(q)
+    a = np.vstack([cq, np.concatenate([np.zeros(3), q[3:7], [0.0]])])
+    qd -= np.linalg.pinv(a) @ (a @ qd)
+    model._kin_key = None
+    return q, qd
+
+
+def _grid_point(grid, s: float, w: float) -> np.ndarray:
+    """Bilinear interpolation of the section grid points at (s, w), m."""
+    ks = int(np.clip(np.searchsorted(grid.s, s) - 1, 0, len(grid.s) - 2))
+    iw = int(np.clip(np.searchsorted(grid.w, w) - 1, 0, len(grid.w) - 2))
+    fs = float(np.clip((s - grid.s[ks]) / (grid.s[ks + 1] - grid.s[ks]), 0.0, 1.0))
+    fw = float(np.clip((w - grid.w[iw]) / (grid.w[iw + 1] - grid.w[iw]), 0.0, 1.0))
+    p = grid.points
+    return ((1 - fs) * ((1 - fw) * p[ks, iw] + fw * p[ks, iw + 1])
+            + fs * ((1 - fw) * p[ks + 1, iw] + fw * p[ks + 1, iw + 1]))
