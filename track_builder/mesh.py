@@ -1,0 +1,261 @@
+"""Triangle mesh of a SectionGrid (thesis section 2.1.4) and the nearest-centroid lookup (3.2.1).
+
+Each cell (k, i) between sections k, k+1 and points i, i+1 gives two triangles,
+(v[k,i], v[k+1,i], v[k+1,i+1]) and (v[k,i], v[k+1,i+1], v[k,i+1]), so a pair of 80-point
+sections gives 158 triangles and the winding makes every normal point out of the ice (the
+same side as the smooth surface's P_s x P_w). Face index f = 2 ((I - 1) k + i) + t, t in {0, 1}.
+
+The nearest-centroid lookup is the thesis's contact model, kept for comparison: runner
+contact needs the smooth surface (``track_builder.surface``), whose normals are continuous.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from track_builder.grid import SectionGrid
+from track_builder.surface import OUT_ITER, OUT_SIZE, Closest
+
+EXPORT_SUFFIXES = (".stl", ".obj", ".ply", ".glb")
+
+# Nearest-centroid output row: the layout of track_builder.surface, with OUT_ITER holding the
+# search rounds, OUT_FACE the face index (as float) and slot 19 set to 0.
+OUT_FACE = 18
+
+WINDOW = 2  # cells searched on each side of the warm cell per round
+ROUNDS = 8  # window re-centrings before the global search
+
+
+def _unit(v: np.ndarray, what: str) -> np.ndarray:
+    n = np.linalg.norm(v, axis=1)
+    bad = ~(n > 0)
+    if np.any(bad):
+        raise ValueError(f"degenerate triangle: zero {what} at face {int(np.argmax(bad))}")
+    return v / n[:, None]
+
+
+@dataclass(frozen=True, eq=False)
+class TrackMesh:
+    """Triangle mesh of a track with per-triangle frame.
+
+    vertices : (V, 3) m, V = K I (vertex k I + i is grid point (k, i)).
+    faces : (F, 3) int32, F = 2 (K - 1) (I - 1).
+    centroids : (F, 3) m.  normals : (F, 3) unit, out of the ice.
+    tangents : (F, 3) unit, the cell's s direction projected into the triangle's plane.
+    bitangents : (F, 3) unit, normals x tangents.
+    s, w : (K,), (I,) the grid's knots, m.  u : (K, I) the grid's lateral coordinate, m.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    centroids: np.ndarray
+    normals: np.ndarray
+    tangents: np.ndarray
+    bitangents: np.ndarray
+    s: np.ndarray
+    w: np.ndarray
+    u: np.ndarray
+
+    @classmethod
+    def from_grid(cls, grid: SectionGrid) -> TrackMesh:
+        """Triangulate a SectionGrid: 2 (I - 1) triangles per pair of sections."""
+        K, I = grid.n_sections, grid.n_points
+        P = np.ascontiguousarray(grid.points, dtype=np.float64)
+        idx = np.arange(K * I, dtype=np.int32).reshape(K, I)
+        v00, v10 = idx[:-1, :-1], idx[1:, :-1]
+        v01, v11 = idx[:-1, 1:], idx[1:, 1:]
+        faces = np.empty((K - 1, I - 1, 2, 3), dtype=np.int32)
+        faces[:, :, 0] = np.stack([v00, v10, v11], axis=-1)
+        faces[:, :, 1] = np.stack([v00, v11, v01], axis=-1)
+        faces = faces.reshape(-1, 3)
+        vertices = P.reshape(-1, 3)
+        a, b, c = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
+        centroids = (a + b + c) / 3.0
+        normals = _unit(np.cross(b - a, c - a), "normal")
+        # s direction of the cell: mean of its two s-edges, shared by both triangles
+        es = (P[1:, :-1] - P[:-1, :-1]) + (P[1:, 1:] - P[:-1, 1:])
+        es = np.repeat(es.reshape(-1, 3), 2, axis=0)
+        es -= np.einsum("ij,ij->i", es, normals)[:, None] * normals
+        tangents = _unit(es, "tangent")
+        bitangents = np.cross(normals, tangents)
+        return cls(vertices=vertices, faces=faces, centroids=centroids, normals=normals,
+                   tangents=tangents, bitangents=bitangents,
+                   s=np.ascontiguousarray(grid.s, dtype=np.float64),
+                   w=np.ascontiguousarray(grid.w, dtype=np.float64),
+                   u=np.ascontiguousarray(grid.u, dtype=np.float64))
+
+    @property
+    def n_triangles(self) -> int:
+        return len(self.faces)
+
+    @property
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """(centroids, normals, tangents, bitangents, s, w, u), what centroid_lookup_nb takes."""
+        return (self.centroids, self.normals, self.tangents, self.bitangents,
+                self.s, self.w, self.u)
+
+    def to_trimesh(self):
+        """The mesh as a ``trimesh.Trimesh`` (no vertex merging, so indices are kept)."""
+        import trimesh
+
+        return trimesh.Trimesh(vertices=self.vertices, faces=self.faces,
+                               face_normals=self.normals, process=False)
+
+    def export(self, path: str | os.PathLike) -> Path:
+        """Write the mesh to path (.stl, .obj, .ply or .glb); a temp file is renamed into place."""
+        path = Path(path)
+        suffix = path.suffix.lower()
+        if suffix not in EXPORT_SUFFIXES:
+            raise ValueError(f"{path}: cannot export a mesh as '{path.suffix}', "
+                             f"expected one of {', '.join(EXPORT_SUFFIXES)}")
+        if not path.parent.is_dir():
+            raise ValueError(f"{path}: folder {path.parent} does not exist")
+        fd, tmp = tempfile.mkstemp(suffix=suffix, prefix=f".{path.stem}.", dir=path.parent)
+        os.close(fd)
+        try:
+            self.to_trimesh().export(tmp, file_type=suffix[1:])
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    @cached_property
+    def _centroid_tree(self):
+        from scipy.spatial import cKDTree
+
+        return cKDTree(self.centroids)
+
+    def cells_of(self, closest: Closest) -> np.ndarray:
+        """Grid cells (k, i) (n, 2) int64 holding smooth-surface closest points: a warm start."""
+        k = np.clip(np.searchsorted(self.s, closest.s, side="right") - 1, 0, len(self.s) - 2)
+        i = np.clip(np.searchsorted(self.w, closest.w, side="right") - 1, 0, len(self.w) - 2)
+        return np.column_stack([k, i]).astype(np.int64)
+
+    def nearest_centroid(self, points: np.ndarray, warm: np.ndarray | None = None) -> Closest:
+        """Nearest triangle centroid to points (n, 3), m, and that triangle's frame.
+
+        warm : (n, 2) int cells (k, i) to search around (``cells_of`` the last result);
+        None -> exact global search (KD-tree).
+        ``Closest.point`` is the centroid, ``dist`` = (x - centroid) . normal, s, w, u are the
+        centroid's grid parameters, beyond is False, iterations holds the search rounds;
+        ``raw[:, OUT_FACE]`` the face index.
+        """
+        xs = np.ascontiguousarray(points, dtype=np.float64)
+        if xs.ndim != 2 or xs.shape[1] != 3:
+            raise ValueError(f"points must be (n, 3), got {np.shape(points)}")
+        n_i = len(self.w) - 1
+        if warm is None:
+            _, f = self._centroid_tree.query(xs)
+            cell = f // 2
+            cells = np.column_stack([cell // n_i, cell % n_i]).astype(np.int64)
+        else:
+            cells = np.ascontiguousarray(warm, dtype=np.int64).reshape(-1, 2)
+            if cells.shape[0] != xs.shape[0]:
+                raise ValueError(f"warm must be ({xs.shape[0]}, 2), got {np.shape(warm)}")
+        out = np.empty((xs.shape[0], OUT_SIZE))
+        centroid_lookup_batch_nb(self.arrays, xs, cells, out)
+        return Closest.from_raw(out)
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _window_best(cen, n_i, x0, x1, x2, k_lo, k_hi, i_lo, i_hi, best_d, best_f):
+    for k in range(k_lo, k_hi + 1):
+        for i in range(i_lo, i_hi + 1):
+            f0 = 2 * (k * n_i + i)
+            for f in range(f0, f0 + 2):
+                d0 = cen[f, 0] - x0
+                d1 = cen[f, 1] - x1
+                d2 = cen[f, 2] - x2
+                d = d0 * d0 + d1 * d1 + d2 * d2
+                if d < best_d:
+                    best_d = d
+                    best_f = f
+    return best_d, best_f
+
+
+@njit(cache=True, fastmath=False)
+def centroid_lookup_nb(mesh_arrays, x0, x1, x2, k0, i0, out):
+    """Nearest triangle centroid to (x0, x1, x2), m, searched around the warm cell (k0, i0).
+
+    mesh_arrays : ``TrackMesh.arrays``.  Searches a (2 WINDOW + 1)^2-cell window, re-centres
+    it on the best cell while that lies on the window's edge (up to ROUNDS times), then falls
+    back to a global search; k0 < 0 searches globally at once. Writes out (>= OUT_SIZE) as
+    ``track_builder.surface`` lays it out (s, w, u of the centroid from its cell, beyond 0),
+    with the rounds in OUT_ITER and the face in OUT_FACE. Returns the number of rounds (the
+    global search counts as ROUNDS + 1).
+    """
+    cen, nor, tan, bit, sk, wk, u = mesh_arrays
+    n_k = sk.shape[0] - 1
+    n_i = wk.shape[0] - 1
+    best_d = np.inf
+    best_f = -1
+    rounds = 0
+    found = False
+    if 0 <= k0 < n_k and 0 <= i0 < n_i:
+        kc = k0
+        ic = i0
+        while rounds < ROUNDS:
+            rounds += 1
+            k_lo = max(kc - WINDOW, 0)
+            k_hi = min(kc + WINDOW, n_k - 1)
+            i_lo = max(ic - WINDOW, 0)
+            i_hi = min(ic + WINDOW, n_i - 1)
+            best_d, best_f = _window_best(cen, n_i, x0, x1, x2, k_lo, k_hi, i_lo, i_hi,
+                                          best_d, best_f)
+            kb = (best_f // 2) // n_i
+            ib = (best_f // 2) % n_i
+            on_edge = ((kb == k_lo and k_lo > 0) or (kb == k_hi and k_hi < n_k - 1)
+                       or (ib == i_lo and i_lo > 0) or (ib == i_hi and i_hi < n_i - 1))
+            if not on_edge:
+                found = True
+                break
+            kc = kb
+            ic = ib
+    if not found:
+        rounds = ROUNDS + 1
+        best_d, best_f = _window_best(cen, n_i, x0, x1, x2, 0, n_k - 1, 0, n_i - 1,
+                                      np.inf, -1)
+    if best_f < 0:
+        for j in range(OUT_SIZE):
+            out[j] = np.nan
+        return -1
+    cell = best_f // 2
+    k = cell // n_i
+    i = cell % n_i
+    for j in range(3):
+        out[j] = cen[best_f, j]
+        out[3 + j] = nor[best_f, j]
+        out[6 + j] = tan[best_f, j]
+        out[9 + j] = bit[best_f, j]
+    # centroid parameters: (k, i), (k+1, i), (k+1, i+1) or (k, i), (k+1, i+1), (k, i+1)
+    if best_f % 2 == 0:
+        out[12] = (sk[k] + 2.0 * sk[k + 1]) / 3.0
+        out[13] = (2.0 * wk[i] + wk[i + 1]) / 3.0
+        out[14] = (u[k, i] + u[k + 1, i] + u[k + 1, i + 1]) / 3.0
+    else:
+        out[12] = (2.0 * sk[k] + sk[k + 1]) / 3.0
+        out[13] = (wk[i] + 2.0 * wk[i + 1]) / 3.0
+        out[14] = (u[k, i] + u[k + 1, i + 1] + u[k, i + 1]) / 3.0
+    out[15] = ((x0 - cen[best_f, 0]) * nor[best_f, 0] + (x1 - cen[best_f, 1]) * nor[best_f, 1]
+               + (x2 - cen[best_f, 2]) * nor[best_f, 2])
+    out[16] = 0.0
+    out[OUT_ITER] = rounds
+    out[OUT_FACE] = best_f
+    out[19] = 0.0
+    return rounds
+
+
+@njit(cache=True, fastmath=False)
+def centroid_lookup_batch_nb(mesh_arrays, xs, cells, out):
+    """Batch ``centroid_lookup_nb``: xs (n, 3), cells (n, 2) int warm cells, out (n, OUT_SIZE)."""
+    for j in range(xs.shape[0]):
+        centroid_lookup_nb(mesh_arrays, xs[j, 0], xs[j, 1], xs[j, 2], cells[j, 0], cells[j, 1],
+                           out[j])

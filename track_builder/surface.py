@@ -1,0 +1,535 @@
+"""Smooth track surface P(s, w) through a SectionGrid, with fast closest-point queries.
+
+The surface is a bicubic Hermite patchwork on the grid's (non-uniform) knots ``s[k]``, ``w[i]``:
+the node values are the grid points, the node derivatives P_s, P_w and the twist P_sw come
+from non-uniform three-point finite differences. It is C1 everywhere, so the normal
+n = normalize(P_s x P_w) is continuous (a faceted mesh is not: its kinks make a runner
+constraint jump). Local derivatives were chosen over a global C2 spline because a C2 spline
+rings over several cells next to a curvature jump (floor -> fillet -> wall), while the
+three-point derivatives keep every error local to the cell it arises in.
+
+With the grid's index convention (i = 0 at the top of the right wall, s forward) P_s x P_w
+points out of the ice: up on the floor, into the channel on the walls.
+
+Numba kernels (``closest_point_nb``, ``closest_points_nb``, ``evaluate_nb``) take
+``Surface.arrays`` and write one row of ``OUT_SIZE`` floats per point, laid out as the
+``OUT_*`` constants say, so physics kernels can call them from inside their own njit code.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from numba import njit
+
+from track_builder.grid import SectionGrid
+
+# Layout of one output row (float64, length OUT_SIZE).
+OUT_POINT = 0  # [0:3] closest surface point, m
+OUT_NORMAL = 3  # [3:6] unit normal, out of the ice
+OUT_TS = 6  # [6:9] unit tangent along s
+OUT_TW = 9  # [9:12] unit tangent n x t_s (along +w, left on the floor)
+OUT_S = 12  # station s, m
+OUT_W = 13  # cross-section parameter w, m
+OUT_U = 14  # lateral arc length u, m, + left
+OUT_DIST = 15  # signed distance (x - point) . normal, m, positive above the ice
+OUT_BEYOND = 16  # 1.0 when w is clamped at a wall top and the point lies past it, else 0.0
+OUT_ITER = 17  # iterations as float (closest point: Newton evaluations, negative on failure)
+OUT_KAPPA_S = 18  # normal curvature along t_s, 1/m, positive when the ice curves toward n
+OUT_KAPPA_W = 19  # normal curvature along the w line, 1/m (the fillet seen from the channel > 0)
+OUT_SIZE = 20
+
+MAX_ITER = 8
+TOL = 1e-9  # m, Newton step length at which the closest point counts as converged
+
+
+# ---------------------------------------------------------------------------------------------
+# construction (vectorized numpy)
+
+
+def _fd_weights(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Three-point non-uniform first-derivative weights for nodes x (n,), n >= 3.
+
+    Returns (wm, w0, wp): f'(x_j) ~ wm f_{j-1} + w0 f_j + wp f_{j+1} inside; at the two ends
+    the one-sided three-point formula, stored so that the same stencil shape applies
+    (see ``_fd``).
+    """
+    h = np.diff(x)
+    h0, h1 = h[:-1], h[1:]
+    wm = -h1 / (h0 * (h0 + h1))
+    w0 = (h1 - h0) / (h0 * h1)
+    wp = h0 / (h1 * (h0 + h1))
+    return wm, w0, wp
+
+
+def _end_weights(a: float, b: float) -> tuple[float, float, float]:
+    """One-sided three-point weights at an end node, next spacings a then b (mirrored at the
+    far end, where the derivative is minus the same combination)."""
+    return -(2 * a + b) / (a * (a + b)), (a + b) / (a * b), -a / (b * (a + b))
+
+
+def _fd(f: np.ndarray, x: np.ndarray, axis: int) -> np.ndarray:
+    """Derivative of samples f along ``axis`` at the non-uniform nodes x, second order."""
+    f = np.moveaxis(f, axis, 0)
+    n = len(x)
+    d = np.empty_like(f)
+    if n == 2:
+        d[:] = (f[1] - f[0]) / (x[1] - x[0])
+        return np.moveaxis(d, 0, axis)
+    wm, w0, wp = _fd_weights(x)
+    shape = (-1,) + (1,) * (f.ndim - 1)
+    d[1:-1] = wm.reshape(shape) * f[:-2] + w0.reshape(shape) * f[1:-1] + wp.reshape(shape) * f[2:]
+    c0, c1, c2 = _end_weights(x[1] - x[0], x[2] - x[1])
+    d[0] = c0 * f[0] + c1 * f[1] + c2 * f[2]
+    c0, c1, c2 = _end_weights(x[-1] - x[-2], x[-2] - x[-3])
+    d[-1] = -(c0 * f[-1] + c1 * f[-2] + c2 * f[-3])
+    return np.moveaxis(d, 0, axis)
+
+
+def _bins(knots: np.ndarray) -> np.ndarray:
+    """Cell index at the left edge of each of len(knots)-1 uniform bins over the knot range."""
+    nb = len(knots) - 1
+    edges = knots[0] + (knots[-1] - knots[0]) * np.arange(nb) / nb
+    cells = np.searchsorted(knots, edges, side="right") - 1
+    return np.clip(cells, 0, len(knots) - 2).astype(np.int64)
+
+
+# ---------------------------------------------------------------------------------------------
+# numba kernels
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _locate(knots, bins, x, hint):
+    """Cell k with knots[k] <= x <= knots[k+1]: walk from ``hint``, else the bin table."""
+    n = knots.shape[0] - 1
+    k = hint
+    if 0 <= k < n:
+        for _ in range(4):
+            if x < knots[k]:
+                if k == 0:
+                    return 0
+                k -= 1
+            elif x > knots[k + 1]:
+                if k == n - 1:
+                    return n - 1
+                k += 1
+            else:
+                return k
+    nb = bins.shape[0]
+    b = int((x - knots[0]) * nb / (knots[n] - knots[0]))
+    b = min(max(b, 0), nb - 1)
+    k = bins[b]
+    while k < n - 1 and x > knots[k + 1]:
+        k += 1
+    while k > 0 and x < knots[k]:
+        k -= 1
+    return k
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _basis(t, h):
+    """Cubic Hermite basis (value, d/dx, d2/dx2) on a cell of length h at local t in [0, 1].
+
+    Order: value at left node, value at right node, slope at left, slope at right.
+    """
+    t2 = t * t
+    t3 = t2 * t
+    b = (2.0 * t3 - 3.0 * t2 + 1.0, -2.0 * t3 + 3.0 * t2, h * (t3 - 2.0 * t2 + t), h * (t3 - t2))
+    db = (
+        (6.0 * t2 - 6.0 * t) / h,
+        (-6.0 * t2 + 6.0 * t) / h,
+        3.0 * t2 - 4.0 * t + 1.0,
+        3.0 * t2 - 2.0 * t,
+    )
+    ddb = (
+        (12.0 * t - 6.0) / (h * h),
+        (-12.0 * t + 6.0) / (h * h),
+        (6.0 * t - 4.0) / h,
+        (6.0 * t - 2.0) / h,
+    )
+    return b, db, ddb
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _patch(D, k, i, c, bs, dbs, ddbs, bw, dbw, ddbw):
+    """Component c of the patch of cell (k, i): value, d/ds, d/dw, d2/ds2, d2/dsdw, d2/dw2."""
+    f = 0.0
+    fs = 0.0
+    fw = 0.0
+    fss = 0.0
+    fsw = 0.0
+    fww = 0.0
+    for m in range(4):
+        km = k + (m & 1)
+        dm = m >> 1
+        for n in range(4):
+            q = D[km, i + (n & 1), dm + 2 * (n >> 1), c]
+            f += bs[m] * bw[n] * q
+            fs += dbs[m] * bw[n] * q
+            fw += bs[m] * dbw[n] * q
+            fss += ddbs[m] * bw[n] * q
+            fsw += dbs[m] * dbw[n] * q
+            fww += bs[m] * ddbw[n] * q
+    return f, fs, fw, fss, fsw, fww
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _cell_basis(sk, wk, k, i, s, w):
+    hs = sk[k + 1] - sk[k]
+    hw = wk[i + 1] - wk[i]
+    bs, dbs, ddbs = _basis((s - sk[k]) / hs, hs)
+    bw, dbw, ddbw = _basis((w - wk[i]) / hw, hw)
+    return bs, dbs, ddbs, bw, dbw, ddbw
+
+
+@njit(cache=True, fastmath=False)
+def _write(out, p0, p1, p2, a0, a1, a2, b0, b1, b2, ss0, ss1, ss2, ww0, ww1, ww2, s, w, u,
+           x0, x1, x2):
+    """Fill point, frame, s, w, u, signed distance and curvatures; return False if degenerate."""
+    n0 = a1 * b2 - a2 * b1
+    n1 = a2 * b0 - a0 * b2
+    n2 = a0 * b1 - a1 * b0
+    nn = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+    la = np.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    if not (nn > 0.0 and la > 0.0):
+        return False
+    n0 /= nn
+    n1 /= nn
+    n2 /= nn
+    t0 = a0 / la
+    t1 = a1 / la
+    t2 = a2 / la
+    out[0] = p0
+    out[1] = p1
+    out[2] = p2
+    out[3] = n0
+    out[4] = n1
+    out[5] = n2
+    out[6] = t0
+    out[7] = t1
+    out[8] = t2
+    out[9] = n1 * t2 - n2 * t1
+    out[10] = n2 * t0 - n0 * t2
+    out[11] = n0 * t1 - n1 * t0
+    out[12] = s
+    out[13] = w
+    out[14] = u
+    out[15] = (x0 - p0) * n0 + (x1 - p1) * n1 + (x2 - p2) * n2
+    out[18] = (ss0 * n0 + ss1 * n1 + ss2 * n2) / (la * la)
+    out[19] = (ww0 * n0 + ww1 * n1 + ww2 * n2) / (b0 * b0 + b1 * b1 + b2 * b2)
+    return True
+
+
+@njit(cache=True, fastmath=False)
+def closest_point_nb(arrays, x0, x1, x2, s0, w0, out, max_iter=MAX_ITER, tol=TOL):
+    """Closest surface point to (x0, x1, x2), m, by Newton on (s, w) from the warm (s0, w0).
+
+    arrays : ``Surface.arrays``.  out : float64 array of length >= OUT_SIZE, written as the
+    OUT_* constants say.  s is clamped to [s_min, s_max] and w to [w_min, w_max]; a point past
+    a wall top gets the wall top's edge and out[OUT_BEYOND] = 1.
+    Returns the number of evaluations (>= 1) on convergence to ``tol`` (m); on failure a
+    negative number: -(evaluations) if not converged in ``max_iter`` (out holds the last
+    iterate), -1 with NaN in out (and -1 in out[OUT_ITER]) when the input is not finite.
+    No allocation.
+    """
+    sk, wk, sbins, wbins, D = arrays
+    s_min = sk[0]
+    s_max = sk[sk.shape[0] - 1]
+    w_min = wk[0]
+    w_max = wk[wk.shape[0] - 1]
+    if not (np.isfinite(x0) and np.isfinite(x1) and np.isfinite(x2)
+            and np.isfinite(s0) and np.isfinite(w0)):
+        for j in range(OUT_SIZE):
+            out[j] = np.nan
+        out[OUT_ITER] = -1.0
+        return -1
+    s = min(max(s0, s_min), s_max)
+    w = min(max(w0, w_min), w_max)
+    k = -1
+    i = -1
+    it = 0
+    converged = False
+    while True:
+        it += 1
+        k = _locate(sk, sbins, s, k)
+        i = _locate(wk, wbins, w, i)
+        bs, dbs, ddbs, bw, dbw, ddbw = _cell_basis(sk, wk, k, i, s, w)
+        p0, a0, b0, ss0, sw0, ww0 = _patch(D, k, i, 0, bs, dbs, ddbs, bw, dbw, ddbw)
+        p1, a1, b1, ss1, sw1, ww1 = _patch(D, k, i, 1, bs, dbs, ddbs, bw, dbw, ddbw)
+        p2, a2, b2, ss2, sw2, ww2 = _patch(D, k, i, 2, bs, dbs, ddbs, bw, dbw, ddbw)
+        r0 = p0 - x0
+        r1 = p1 - x1
+        r2 = p2 - x2
+        gs = a0 * r0 + a1 * r1 + a2 * r2
+        gw = b0 * r0 + b1 * r1 + b2 * r2
+        jss = a0 * a0 + a1 * a1 + a2 * a2
+        jsw = a0 * b0 + a1 * b1 + a2 * b2
+        jww = b0 * b0 + b1 * b1 + b2 * b2
+        hss = jss + ss0 * r0 + ss1 * r1 + ss2 * r2
+        hsw = jsw + sw0 * r0 + sw1 * r1 + sw2 * r2
+        hww = jww + ww0 * r0 + ww1 * r1 + ww2 * r2
+        det = hss * hww - hsw * hsw
+        if not (hss > 0.0 and hww > 0.0 and det > 1e-12 * hss * hww):
+            # Hessian not positive definite (far from the surface on its concave side):
+            # Gauss-Newton, whose matrix J^T J always is.
+            hss = jss
+            hsw = jsw
+            hww = jww
+            det = hss * hww - hsw * hsw
+        # active set of the box [s_min, s_max] x [w_min, w_max]
+        fix_s = (s <= s_min and gs > 0.0) or (s >= s_max and gs < 0.0)
+        fix_w = (w <= w_min and gw > 0.0) or (w >= w_max and gw < 0.0)
+        if fix_s and fix_w:
+            ds = 0.0
+            dw = 0.0
+        elif fix_s:
+            ds = 0.0
+            dw = -gw / hww
+        elif fix_w:
+            ds = -gs / hss
+            dw = 0.0
+        else:
+            ds = -(hww * gs - hsw * gw) / det
+            dw = -(hss * gw - hsw * gs) / det
+        s_new = min(max(s + ds, s_min), s_max)
+        w_new = min(max(w + dw, w_min), w_max)
+        step = abs(s_new - s) * np.sqrt(jss) + abs(w_new - w) * np.sqrt(jww)
+        if not np.isfinite(step):
+            break
+        if step <= tol:
+            converged = True
+            break
+        if it >= max_iter:
+            break
+        s = s_new
+        w = w_new
+    u = _patch(D, k, i, 3, bs, dbs, ddbs, bw, dbw, ddbw)[0]
+    ok = _write(out, p0, p1, p2, a0, a1, a2, b0, b1, b2, ss0, ss1, ss2, ww0, ww1, ww2, s, w, u,
+                x0, x1, x2)
+    if not ok or not np.isfinite(p0 + p1 + p2):
+        for j in range(OUT_SIZE):
+            out[j] = np.nan
+        out[OUT_ITER] = -1.0
+        return -1
+    # past the wall top: clamped, and the point lies beyond the edge by more than tol along w
+    out[OUT_BEYOND] = 1.0 if fix_w and abs(gw) > tol * np.sqrt(jww) else 0.0
+    result = it if converged else -it
+    out[OUT_ITER] = result
+    return result
+
+
+@njit(cache=True, fastmath=False)
+def closest_points_nb(arrays, xs, warm, out, max_iter=MAX_ITER, tol=TOL):
+    """Batch ``closest_point_nb``: xs (n, 3), warm (n, 2) (s, w), out (n, >= OUT_SIZE).
+
+    Returns the number of points that failed (out[:, OUT_ITER] < 0).
+    """
+    failed = 0
+    for j in range(xs.shape[0]):
+        r = closest_point_nb(arrays, xs[j, 0], xs[j, 1], xs[j, 2], warm[j, 0], warm[j, 1],
+                             out[j], max_iter, tol)
+        if r < 0:
+            failed += 1
+    return failed
+
+
+@njit(cache=True, fastmath=False)
+def evaluate_nb(arrays, s, w, out):
+    """Surface at parameters s (n,), w (n,) (clamped to the box) into out (n, >= OUT_SIZE).
+
+    Distance is 0, beyond 0, iterations 0.
+    """
+    sk, wk, sbins, wbins, D = arrays
+    k = -1
+    i = -1
+    for j in range(s.shape[0]):
+        sj = min(max(s[j], sk[0]), sk[sk.shape[0] - 1])
+        wj = min(max(w[j], wk[0]), wk[wk.shape[0] - 1])
+        k = _locate(sk, sbins, sj, k)
+        i = _locate(wk, wbins, wj, i)
+        bs, dbs, ddbs, bw, dbw, ddbw = _cell_basis(sk, wk, k, i, sj, wj)
+        p0, a0, b0, ss0, sw0, ww0 = _patch(D, k, i, 0, bs, dbs, ddbs, bw, dbw, ddbw)
+        p1, a1, b1, ss1, sw1, ww1 = _patch(D, k, i, 1, bs, dbs, ddbs, bw, dbw, ddbw)
+        p2, a2, b2, ss2, sw2, ww2 = _patch(D, k, i, 2, bs, dbs, ddbs, bw, dbw, ddbw)
+        u = _patch(D, k, i, 3, bs, dbs, ddbs, bw, dbw, ddbw)[0]
+        row = out[j]
+        if not _write(row, p0, p1, p2, a0, a1, a2, b0, b1, b2, ss0, ss1, ss2, ww0, ww1, ww2,
+                      sj, wj, u, p0, p1, p2):
+            row[:] = np.nan
+            continue
+        row[OUT_BEYOND] = 0.0
+        row[OUT_ITER] = 0.0
+
+
+# ---------------------------------------------------------------------------------------------
+# Python API
+
+
+@dataclass(frozen=True)
+class SurfacePoint:
+    """Surface points at given parameters. Shapes (n, 3) and (n,); lengths in m."""
+
+    point: np.ndarray
+    normal: np.ndarray
+    t_s: np.ndarray
+    t_w: np.ndarray
+    s: np.ndarray
+    w: np.ndarray
+    u: np.ndarray
+    kappa_s: np.ndarray
+    kappa_w: np.ndarray
+
+
+@dataclass(frozen=True)
+class Closest:
+    """Closest surface points (views into one (n, OUT_SIZE) array, ``raw``).
+
+    point, normal, t_s, t_w : (n, 3); (t_s, t_w, normal) is a right-handed orthonormal frame.
+    s, w, u, dist : (n,) m; dist is signed, positive above the ice along the normal.
+    beyond : (n,) bool, w clamped at a wall top with the point past it.
+    iterations : (n,) int, Newton evaluations, negative where the query failed.
+    """
+
+    point: np.ndarray
+    normal: np.ndarray
+    t_s: np.ndarray
+    t_w: np.ndarray
+    s: np.ndarray
+    w: np.ndarray
+    u: np.ndarray
+    dist: np.ndarray
+    beyond: np.ndarray
+    iterations: np.ndarray
+    raw: np.ndarray
+
+    @classmethod
+    def from_raw(cls, out: np.ndarray) -> Closest:
+        """Wrap an (n, OUT_SIZE) output array as written by the kernels."""
+        return cls(
+            point=out[:, OUT_POINT:OUT_POINT + 3],
+            normal=out[:, OUT_NORMAL:OUT_NORMAL + 3],
+            t_s=out[:, OUT_TS:OUT_TS + 3],
+            t_w=out[:, OUT_TW:OUT_TW + 3],
+            s=out[:, OUT_S],
+            w=out[:, OUT_W],
+            u=out[:, OUT_U],
+            dist=out[:, OUT_DIST],
+            beyond=out[:, OUT_BEYOND] > 0.5,
+            iterations=out[:, OUT_ITER].astype(np.int64),
+            raw=out,
+        )
+
+
+def _as_points(points: np.ndarray) -> np.ndarray:
+    xs = np.ascontiguousarray(points, dtype=np.float64)
+    if xs.ndim == 1 and xs.shape[0] == 3:
+        xs = xs.reshape(1, 3)
+    if xs.ndim != 2 or xs.shape[1] != 3:
+        raise ValueError(f"points must be (n, 3), got {np.shape(points)}")
+    return xs
+
+
+class Surface:
+    """C1 bicubic Hermite surface through a SectionGrid, with closest-point queries.
+
+    s_min, s_max, w_min, w_max : the parameter box, m.
+    arrays : (s (K,), w (I,), s_bins (K-1,) int64, w_bins (I-1,) int64,
+        D (K, I, 4, 4)) -- D[k, i, d, c] holds derivative d in (value, d/ds, d/dw, d2/dsdw)
+        of component c in (x, y, z, u) at node (k, i). This is what the numba kernels take.
+    """
+
+    def __init__(self, grid: SectionGrid) -> None:
+        self.grid = grid
+        sk = np.ascontiguousarray(grid.s, dtype=np.float64)
+        wk = np.ascontiguousarray(grid.w, dtype=np.float64)
+        k, n = len(sk), len(wk)
+        f = np.empty((k, n, 4), dtype=np.float64)
+        f[..., :3] = grid.points
+        f[..., 3] = grid.u
+        if not np.all(np.isfinite(f)):
+            raise ValueError("grid points and u must be finite")
+        D = np.empty((k, n, 4, 4), dtype=np.float64)
+        D[:, :, 0] = f
+        D[:, :, 1] = _fd(f, sk, axis=0)
+        fw = _fd(f, wk, axis=1)
+        D[:, :, 2] = fw
+        D[:, :, 3] = _fd(fw, sk, axis=0)
+        self.D = D
+        self.s_min, self.s_max = float(sk[0]), float(sk[-1])
+        self.w_min, self.w_max = float(wk[0]), float(wk[-1])
+        self.arrays: tuple[np.ndarray, ...] = (sk, wk, _bins(sk), _bins(wk), D)
+
+    @cached_property
+    def _node_tree(self):
+        from scipy.spatial import cKDTree
+
+        return cKDTree(self.grid.points.reshape(-1, 3))
+
+    def seed(self, points: np.ndarray) -> np.ndarray:
+        """Global seed (s, w) (n, 2) for points (n, 3): the nearest grid node (KD-tree)."""
+        xs = _as_points(points)
+        _, idx = self._node_tree.query(xs)
+        kk, ii = np.divmod(idx, len(self.grid.w))
+        return np.column_stack([self.grid.s[kk], self.grid.w[ii]])
+
+    def evaluate(self, s: np.ndarray, w: np.ndarray) -> SurfacePoint:
+        """Surface point, unit normal and unit tangents at parameters s (n,), w (n,), m."""
+        s = np.ascontiguousarray(np.atleast_1d(s), dtype=np.float64)
+        w = np.ascontiguousarray(np.atleast_1d(w), dtype=np.float64)
+        s, w = np.broadcast_arrays(s, w)
+        s = np.ascontiguousarray(s.ravel())
+        w = np.ascontiguousarray(w.ravel())
+        out = np.empty((len(s), OUT_SIZE))
+        evaluate_nb(self.arrays, s, w, out)
+        return SurfacePoint(
+            point=out[:, OUT_POINT:OUT_POINT + 3],
+            normal=out[:, OUT_NORMAL:OUT_NORMAL + 3],
+            t_s=out[:, OUT_TS:OUT_TS + 3],
+            t_w=out[:, OUT_TW:OUT_TW + 3],
+            s=out[:, OUT_S],
+            w=out[:, OUT_W],
+            u=out[:, OUT_U],
+            kappa_s=out[:, OUT_KAPPA_S],
+            kappa_w=out[:, OUT_KAPPA_W],
+        )
+
+    def query(self, points: np.ndarray, warm: np.ndarray, out: np.ndarray | None = None
+              ) -> np.ndarray:
+        """Thin step-loop wrapper: closest points as the raw (n, OUT_SIZE) array.
+
+        points : (n, 3) float64 C-contiguous, m.  warm : (n, 2) last (s, w), m (required).
+        out : optional preallocated (n, OUT_SIZE) float64 array to write into.
+        """
+        if out is None:
+            out = np.empty((points.shape[0], OUT_SIZE))
+        closest_points_nb(self.arrays, points, warm, out)
+        return out
+
+    def closest(self, points: np.ndarray, warm: np.ndarray | None = None, *,
+                max_iter: int = MAX_ITER, tol: float = TOL) -> Closest:
+        """Closest surface points to points (n, 3), m.
+
+        warm : (n, 2) last (s, w) per point, m; None (or NaN rows) -> a global seed from the
+        nearest grid node. Newton stops at a step below ``tol`` m or after ``max_iter``.
+        """
+        xs = _as_points(points)
+        if warm is None:
+            start = self.seed(xs)
+        else:
+            start = np.array(warm, dtype=np.float64, copy=True).reshape(-1, 2)
+            if start.shape[0] != xs.shape[0]:
+                raise ValueError(f"warm must be ({xs.shape[0]}, 2), got {np.shape(warm)}")
+            bad = ~np.all(np.isfinite(start), axis=1)
+            if np.any(bad):
+                start[bad] = self.seed(xs[bad])
+        out = np.empty((xs.shape[0], OUT_SIZE))
+        closest_points_nb(self.arrays, xs, start, out, int(max_iter), float(tol))
+        return Closest.from_raw(out)
+
+    def station(self, points: np.ndarray, warm: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """Track station s (n,) and lateral coordinate u (n,), m, of points (n, 3)."""
+        c = self.closest(points, warm)
+        return c.s, c.u
