@@ -24,7 +24,7 @@ along the profile line, i.e. the length of its horizontal projection, as in road
     clothoid_in = 10.0          # optional; default: the roll-rate rule (see below)
     clothoid_out = 10.0         # optional
     design_speed = 15.0         # speed the cross-section is banked for
-    wall_height = 2.5           # height of the outer wall top above the floor
+    wall_height = 2.5           # outer wall top above the floor (parametric sections only)
     section = "parametric"      # or { csv = "curve1.csv", frames = [1, 2, 3] }
 
     [elevation]                 # elevation at the profile line, linearly interpolated
@@ -264,13 +264,19 @@ def parse_spec(data: dict, file: str = "<spec>", base_dir: Path | None = None) -
                                       choices=("left", "right"))
             d["design_speed"] = c.number(s, "design_speed", where, positive=True,
                                          required=True)
-            d["wall_height"] = c.number(s, "wall_height", where, positive=True, required=True)
-            if d["wall_height"] <= 0.6:
-                c.fail(f"{where}.wall_height", "a number > 0.6 (above the straight wall top)",
-                       s["wall_height"])
             d["clothoid_in"] = c.number(s, "clothoid_in", where, positive=True)
             d["clothoid_out"] = c.number(s, "clothoid_out", where, positive=True)
             d["section"] = _parse_section(c, s.get("section", "parametric"), where, base_dir)
+            if d["section"].kind == "parametric":
+                d["wall_height"] = c.number(s, "wall_height", where, positive=True,
+                                            required=True)
+                if d["wall_height"] <= 0.6:
+                    c.fail(f"{where}.wall_height",
+                           "a number > 0.6 (above the straight wall top)", s["wall_height"])
+            elif "wall_height" in s:
+                c.fail(f"{where}.wall_height",
+                       "no wall_height with a csv section (the marked frames give the wall)",
+                       s["wall_height"])
         parsed.append(d)
     for k, d in enumerate(parsed):
         want = "straight" if k % 2 == 0 else "curve"
