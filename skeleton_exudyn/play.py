@@ -1,0 +1,609 @@
+"""Interactive play and replay: ``skeleton play`` and ``skeleton replay``.
+
+The play loop follows the fixed-step game loop of pymunk-style programs: physics at the
+scene's ``dt``, pictures at ``fps``, and between two pictures as many physics steps as the
+wall clock asks for at the chosen play speed (1 = real time, 0.25 = the thesis's slowed
+runs). When the steps cannot keep up the picture says "behind by X ms" in red and the run
+log's result counts the late frames and the largest lag; after ``resync_after`` seconds of
+lag the clock is re-anchored (counted as a resync) instead of letting the run drift.
+
+Keys: P / space pause, R restart from the start, + / - play speed, Esc / Q quit (the log is
+closed with stop_reason "interrupted"). Replay adds Left / Right to seek -/+ 5 s.
+
+Every played run goes through :class:`skeleton_exudyn.runner.RunSession`, the same object
+``skeleton run`` steps, so a played run and a scripted run with the same inputs write the
+same log.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from collections import deque
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+import pygame  # noqa: E402
+
+from .errors import SkeletonError  # noqa: E402
+from .render import Renderer, ViewState  # noqa: E402
+from .runlog import RunLog, read_runlog  # noqa: E402
+from .telemetry import at_stations, crossings, g_load_normal  # noqa: E402
+
+SPEEDS = (0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
+SEEK = 5.0  # s of replay time per Left/Right key
+
+
+def next_speed(speed: float, steps: int) -> float:
+    """The play speed ``steps`` places up (> 0) or down (< 0) :data:`SPEEDS` from ``speed``,
+    held at the ends of the ladder."""
+    for _ in range(abs(steps)):
+        if steps > 0:
+            faster = [s for s in SPEEDS if s > speed + 1e-12]
+            speed = faster[0] if faster else speed
+        else:
+            slower = [s for s in SPEEDS if s < speed - 1e-12]
+            speed = slower[-1] if slower else speed
+    return speed
+
+
+class Pacer:
+    """Keeps simulated time in step with the wall clock at a play speed.
+
+    dt : physics step, s.  speed : simulated s per wall s.  late_after : wall s by which the
+    next step may be overdue before a frame counts as late.  resync_after : wall s of lag
+    after which the clock is re-anchored.  max_catchup : wall s of simulation one frame may
+    take on to catch up.  clock : wall clock, s.
+
+    Lag of a frame (wall s) = how long ago the next physics step was due, after the frame's
+    steps; 0 while the loop keeps pace.
+    """
+
+    def __init__(self, dt: float, speed: float = 1.0, *, late_after: float = 0.02,
+                 resync_after: float = 0.5, max_catchup: float = 0.1,
+                 clock: Callable[[], float] = time.perf_counter) -> None:
+        if not (dt > 0 and speed > 0):
+            raise ValueError(f"dt and speed must be > 0, got dt={dt!r}, speed={speed!r}")
+        self.dt, self.speed = dt, speed
+        self.late_after, self.resync_after, self.max_catchup = late_after, resync_after, max_catchup
+        self.clock = clock
+        self.frames = 0
+        self.late_frames = 0
+        self.max_lag = 0.0
+        self.resyncs = 0
+        self.lag = 0.0
+        self.lags: list[float] = []
+        self.paused = False
+        self.start(0.0)
+
+    def start(self, sim_t: float) -> None:
+        """Anchor: simulated time ``sim_t`` is now."""
+        self._wall0, self._sim0 = self.clock(), sim_t
+
+    def target(self) -> float:
+        """Simulated time the wall clock asks for, s."""
+        return self._sim0 + self.speed * (self.clock() - self._wall0)
+
+    def steps_due(self, sim_t: float) -> int:
+        """Physics steps to take now (0 while paused), capped by ``max_catchup``."""
+        if self.paused:
+            return 0
+        n = math.floor((self.target() - sim_t) / self.dt + 1e-9)
+        cap = max(1, math.ceil(self.max_catchup * self.speed / self.dt))
+        return int(min(max(n, 0), cap))
+
+    def frame_done(self, sim_t: float) -> float:
+        """Book-keeping after a frame's steps at simulated time ``sim_t``; returns the lag."""
+        if self.paused:
+            self.lag = 0.0
+            return 0.0
+        lag = max(0.0, (self.target() - sim_t - self.dt) / self.speed)
+        self.frames += 1
+        self.lags.append(lag)
+        self.lag = lag
+        if lag > self.late_after:
+            self.late_frames += 1
+        self.max_lag = max(self.max_lag, lag)
+        if lag > self.resync_after:
+            self.resyncs += 1
+            self.start(sim_t)
+        return lag
+
+    @property
+    def late(self) -> bool:
+        return self.lag > self.late_after
+
+    def set_speed(self, speed: float, sim_t: float) -> None:
+        self.speed = speed
+        self.start(sim_t)
+
+    def pause(self) -> None:
+        self.paused = True
+
+    def resume(self, sim_t: float) -> None:
+        self.paused = False
+        self.start(sim_t)
+
+    def stats(self) -> dict[str, Any]:
+        """Pacing numbers for the run log's result."""
+        return {"frames": self.frames, "late_frames": self.late_frames,
+                "max_lag": self.max_lag, "resyncs": self.resyncs, "play_speed": self.speed}
+
+
+@dataclass
+class LoopOptions:
+    """Settings of the play and replay loops.
+
+    fps : pictures per wall second.  size : window (width, height), px.  hold_at_end : keep
+    the window open after the run ends (until quit or restart).  screenshot : PNG path of
+    the last drawn frame.  max_wall : stop after this many wall seconds (None: no limit).
+    """
+
+    speed: float = 1.0
+    fps: float = 60.0
+    size: tuple[int, int] = (960, 540)
+    hold_at_end: bool = False
+    screenshot: str | Path | None = None
+    max_wall: float | None = None
+    label: str = ""
+
+
+@dataclass
+class FrameTimes:
+    """Wall time of drawing each frame, s."""
+
+    draw: list[float] = field(default_factory=list)
+
+    def stats(self) -> dict[str, float]:
+        d = np.asarray(self.draw) if self.draw else np.zeros(1)
+        return {"draw_ms_mean": float(d.mean() * 1e3), "draw_ms_max": float(d.max() * 1e3)}
+
+
+class _Keys:
+    """What the loop's own keys asked for in one frame."""
+
+    def __init__(self) -> None:
+        self.quit = self.pause = self.restart = False
+        self.speed = 0
+        self.seek = 0
+
+
+def _loop_keys(events: Iterable[pygame.event.Event], sinks: Sequence[Any] = ()) -> _Keys:
+    keys = _Keys()
+    for ev in events:
+        for sink in sinks:
+            handle = getattr(sink, "handle_event", None)
+            if handle is not None:
+                handle(ev)
+        if ev.type == pygame.QUIT:
+            keys.quit = True
+        elif ev.type == pygame.KEYDOWN:
+            k = ev.key
+            if k in (pygame.K_ESCAPE, pygame.K_q):
+                keys.quit = True
+            elif k in (pygame.K_p, pygame.K_SPACE):
+                keys.pause = not keys.pause
+            elif k == pygame.K_r:
+                keys.restart = True
+            elif k in (pygame.K_PLUS, pygame.K_EQUALS, pygame.K_KP_PLUS):
+                keys.speed += 1
+            elif k in (pygame.K_MINUS, pygame.K_KP_MINUS):
+                keys.speed -= 1
+            elif k == pygame.K_LEFT:
+                keys.seek -= 1
+            elif k == pygame.K_RIGHT:
+                keys.seek += 1
+    return keys
+
+
+def open_window(size: tuple[int, int], title: str = "Skeleton") -> pygame.Surface:
+    """Initialise pygame's display and fonts (not audio) and open the window."""
+    pygame.display.init()
+    pygame.font.init()
+    pygame.display.set_caption(title)
+    return pygame.display.set_mode(size)
+
+
+class _LiveGLoad:
+    """Normal load in g from the last three states (telemetry's definition)."""
+
+    def __init__(self) -> None:
+        self.rows: deque = deque(maxlen=3)
+
+    def clear(self) -> None:
+        self.rows.clear()
+
+    def add(self, t: float, vel: np.ndarray, quat: np.ndarray) -> float:
+        if self.rows and t <= self.rows[-1][0]:
+            return self.value
+        self.rows.append((t, np.array(vel, dtype=float), np.array(quat, dtype=float)))
+        self.value = self._compute()
+        return self.value
+
+    value = 1.0
+
+    def _compute(self) -> float:
+        if len(self.rows) < 2:
+            return 1.0
+        t = np.array([r[0] for r in self.rows])
+        vel = np.array([r[1] for r in self.rows])
+        quat = np.array([r[2] for r in self.rows])
+        return float(g_load_normal(t, vel, quat)[-1])
+
+
+class _Splits:
+    """Timing points as the sled passes them, interpolated within the step."""
+
+    def __init__(self, timing: Sequence[tuple[str, float]]) -> None:
+        self.timing = [(str(n), float(s)) for n, s in timing]
+        self.passed: list[tuple[str, float]] = []
+
+    def update(self, t0: float, s0: float, t1: float, s1: float) -> None:
+        for name, st in self.timing[len(self.passed):]:
+            if s1 < st:
+                break
+            t = at_stations(np.array([t0, t1]), np.array([s0, s1]), [st])[0]
+            self.passed.append((name, float(t if np.isfinite(t) else t1)))
+
+
+class PlayLoop:
+    """The interactive loop over one or more attempts (restart starts a new one).
+
+    new_session(attempt) -> RunSession : builds attempt 0, 1, ... (each with its own log).
+    renderer : draws the view.  source : the input source the sessions use (its
+    ``handle_event`` and ``reset`` are called when present).  timing : (name, station m).
+    events : returns the pending pygame events.  clock / sleep : wall clock and sleep, s.
+    """
+
+    def __init__(self, new_session: Callable[[int], Any], renderer: Renderer,
+                 screen: pygame.Surface, source: Any = None, *,
+                 timing: Sequence[tuple[str, float]] = (), options: LoopOptions | None = None,
+                 events: Callable[[], Iterable[pygame.event.Event]] = pygame.event.get,
+                 clock: Callable[[], float] = time.perf_counter,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
+        self.new_session, self.renderer, self.screen = new_session, renderer, screen
+        self.source, self.timing = source, tuple(timing)
+        self.options = options or LoopOptions()
+        self.events, self.clock, self.sleep = events, clock, sleep
+        self.results: list[dict[str, Any]] = []
+        self.frame_times = FrameTimes()
+
+    def run(self) -> dict[str, Any]:
+        """Play until quit (or, without ``hold_at_end``, until the run ends); return the
+        result dictionary of the last attempt, with ``attempts`` and ``logs``."""
+        opts = self.options
+        attempt = 0
+        session = self.new_session(attempt)
+        pacer = Pacer(session.stepper.dt, opts.speed, clock=self.clock)
+        pacer.start(session.t)
+        splits, gload = _Splits(self.timing), _LiveGLoad()
+        gload.add(session.t, session.state.vel, session.state.quat)
+        last_moments = (0.0, 0.0)
+        wall_start = self.clock()
+        frame_period = 1.0 / opts.fps
+        quit_ = False
+        try:
+            while True:
+                frame_start = self.clock()
+                keys = _loop_keys(self.events(), [self.source] if self.source else [])
+                if keys.quit or (opts.max_wall is not None
+                                 and frame_start - wall_start >= opts.max_wall):
+                    quit_ = True
+                    break
+                if keys.restart:
+                    self._close(session, pacer, "restarted", "restarted by the user")
+                    attempt += 1
+                    if self.source is not None and hasattr(self.source, "reset"):
+                        self.source.reset()
+                    session = self.new_session(attempt)
+                    splits, last_moments = _Splits(self.timing), (0.0, 0.0)
+                    gload.clear()
+                    gload.add(session.t, session.state.vel, session.state.quat)
+                    pacer.start(session.t)
+                if keys.pause:
+                    if pacer.paused:
+                        pacer.resume(session.t)
+                    else:
+                        pacer.pause()
+                if keys.speed:
+                    pacer.set_speed(next_speed(pacer.speed, keys.speed), session.t)
+                if session.stop_reason is None:
+                    for _ in range(pacer.steps_due(session.t)):
+                        t0, s0 = session.t, float(session.diag.s)
+                        if self.source is not None:
+                            last_moments = self.source(session.t, session.state, session.diag)
+                            ended = session.advance(last_moments)
+                        else:
+                            ended = session.advance()
+                        splits.update(t0, s0, session.t, float(session.diag.s))
+                        gload.add(session.t, session.state.vel, session.state.quat)
+                        if ended is not None:
+                            break
+                    pacer.frame_done(session.t)
+                ended = session.stop_reason is not None
+                message = _end_message(session) if ended else ""
+                self._draw(session, pacer, splits, gload.value, last_moments, message)
+                if ended and not opts.hold_at_end:
+                    break
+                rest = frame_start + frame_period - self.clock()
+                if rest > 0:
+                    self.sleep(rest)
+        except KeyboardInterrupt:
+            quit_ = True
+        finally:
+            if quit_ and session.stop_reason is None:
+                session.interrupt()
+            self._close(session, pacer, None, None)
+            if opts.screenshot:
+                pygame.image.save(self.screen, str(opts.screenshot))
+        result = dict(self.results[-1])
+        result["attempts"] = len(self.results)
+        result["logs"] = [r["log"] for r in self.results]
+        return result
+
+    def _close(self, session: Any, pacer: Pacer, reason: str | None,
+               message: str | None) -> None:
+        if reason is not None and session.stop_reason is None:
+            session.stop_reason, session.stop_message = reason, message
+        extra = {"mode": "play", "input": self.options.label, **pacer.stats(),
+                 **self.frame_times.stats()}
+        self.results.append(session.close(extra))
+
+    def _draw(self, session: Any, pacer: Pacer, splits: _Splits, g_load: float,
+              moments: tuple[float, float], message: str) -> None:
+        st = session.state
+        view = ViewState(t=st.t, pos=st.pos, quat=st.quat, vel=st.vel, s=float(session.diag.s),
+                         g_load=g_load, m_alpha=moments[0], m_hs=moments[1],
+                         splits=list(splits.passed), play_speed=pacer.speed, lag=pacer.lag,
+                         late=pacer.late, paused=pacer.paused, label=self.options.label,
+                         message=message)
+        t0 = time.perf_counter()
+        self.renderer.draw(self.screen, view)
+        pygame.display.flip()
+        self.frame_times.draw.append(time.perf_counter() - t0)
+
+
+def _end_message(session: Any) -> str:
+    reason = session.stop_reason
+    if reason == "finish":
+        return f"FINISH  {session.t:.2f} s"
+    return reason.replace("_", " ").upper()
+
+
+# --- replay ---------------------------------------------------------------------------------
+
+
+class LogPlayback:
+    """States of a run log at any replay time, interpolated between rows (no re-simulation).
+
+    Position, velocity and station are linear in time; the orientation is the normalised
+    linear blend of the two quaternions (sign-aligned); the moments are those applied over
+    the step that contains the time.
+    """
+
+    def __init__(self, log: RunLog) -> None:
+        self.log = log
+        a = log.arrays
+        self.t = np.asarray(a["t"], dtype=float)
+        self.g_load = (g_load_normal(self.t, a["vel"], a["quat"]) if len(self.t) > 1
+                       else np.ones(len(self.t)))
+        splits = log.result.get("splits")
+        if not splits:
+            splits = {k: v for k, v in crossings(a, log.meta.get("timing_points", [])).items()
+                      if v is not None}
+        self.splits = sorted(((str(n), float(v)) for n, v in splits.items()),
+                             key=lambda p: p[1])
+
+    @property
+    def t_start(self) -> float:
+        return float(self.t[0])
+
+    @property
+    def t_end(self) -> float:
+        return float(self.t[-1])
+
+    def view(self, t: float, **kwargs: Any) -> ViewState:
+        """The :class:`ViewState` of replay time ``t`` (clamped to the log), s."""
+        a = self.log.arrays
+        t = min(max(t, self.t_start), self.t_end)
+        i = int(np.searchsorted(self.t, t, side="right")) - 1
+        i = min(max(i, 0), len(self.t) - 1)
+        j = min(i + 1, len(self.t) - 1)
+        span = self.t[j] - self.t[i]
+        f = (t - self.t[i]) / span if span > 0 else 0.0
+        q0, q1 = a["quat"][i], a["quat"][j]
+        if float(q0 @ q1) < 0:
+            q1 = -q1
+        q = (1 - f) * q0 + f * q1
+        lerp = lambda x: (1 - f) * x[i] + f * x[j]  # noqa: E731
+        return ViewState(t=t, pos=lerp(a["pos"]), quat=q / np.linalg.norm(q),
+                         vel=lerp(a["vel"]), s=float(lerp(a["s"])),
+                         g_load=float(lerp(self.g_load)), m_alpha=float(a["m_alpha"][j]),
+                         m_hs=float(a["m_hs"][j]),
+                         splits=[p for p in self.splits if p[1] <= t], **kwargs)
+
+
+class ReplayLoop:
+    """Plays a run log back at a play speed, with pause, seek and speed keys."""
+
+    def __init__(self, playback: LogPlayback, renderer: Renderer, screen: pygame.Surface, *,
+                 options: LoopOptions | None = None,
+                 events: Callable[[], Iterable[pygame.event.Event]] = pygame.event.get,
+                 clock: Callable[[], float] = time.perf_counter,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
+        self.playback, self.renderer, self.screen = playback, renderer, screen
+        self.options = options or LoopOptions(label="replay")
+        self.events, self.clock, self.sleep = events, clock, sleep
+        self.frame_times = FrameTimes()
+        self.shown: list[float] = []
+
+    def run(self) -> dict[str, Any]:
+        """Replay until the end of the log (or quit / ``max_wall``); return what was shown."""
+        opts, pb = self.options, self.playback
+        speed, paused = opts.speed, False
+        t = pb.t_start
+        wall_start = last = self.clock()
+        frame_period = 1.0 / opts.fps
+        quit_ = False
+        while True:
+            now = self.clock()
+            keys = _loop_keys(self.events())
+            if keys.quit or (opts.max_wall is not None and now - wall_start >= opts.max_wall):
+                quit_ = True
+                break
+            if keys.pause:
+                paused = not paused
+            if keys.speed:
+                speed = next_speed(speed, keys.speed)
+            if keys.restart:
+                t = pb.t_start
+            if not paused:
+                t += speed * (now - last)
+            last = now
+            t = min(max(t + SEEK * keys.seek, pb.t_start), pb.t_end)
+            at_end = t >= pb.t_end
+            view = pb.view(t, play_speed=speed, paused=paused, label="replay",
+                           message=("END" if at_end else ""))
+            t0 = time.perf_counter()
+            self.renderer.draw(self.screen, view)
+            pygame.display.flip()
+            self.frame_times.draw.append(time.perf_counter() - t0)
+            self.shown.append(t)
+            if at_end and not opts.hold_at_end:
+                break
+            rest = now + frame_period - self.clock()
+            if rest > 0:
+                self.sleep(rest)
+        if opts.screenshot:
+            pygame.image.save(self.screen, str(opts.screenshot))
+        return {"log": str(pb.log.path), "frames": len(self.shown),
+                "replay_time": self.shown[-1] if self.shown else pb.t_start,
+                "log_end": pb.t_end, "quit": quit_, **self.frame_times.stats()}
+
+
+# --- commands -------------------------------------------------------------------------------
+
+
+def _headless() -> bool:
+    return os.environ.get("SDL_VIDEODRIVER", "") in ("dummy", "offscreen")
+
+
+def renderer_for(track: Any, size: tuple[int, int], m_alpha_max: float = 100.0,
+                 m_hs_max: float = 10.0) -> Renderer:
+    """A renderer of a track object (``.grid`` section grid, ``.timing_points``)."""
+    timing = list(getattr(track, "timing_points", ()) or ())
+    return Renderer.from_grid(size, track.grid, timing=timing, m_alpha_max=m_alpha_max,
+                              m_hs_max=m_hs_max)
+
+
+def attempt_path(path: Path, attempt: int) -> Path:
+    """Log path of attempt 0, 1, ...: RUN.npz, RUN_2.npz, RUN_3.npz, ..."""
+    return path if attempt == 0 else path.with_name(f"{path.stem}_{attempt + 1}{path.suffix}")
+
+
+def make_device(kind: str | None, scene: Any) -> tuple[str, Any]:
+    """The input device of ``kind`` (controller | keyboard; None: controller if one is
+    plugged in, else keyboard) with the scene's ``[controller]`` settings."""
+    from .devices import DeviceConfig, GameController, KeyboardInput, init_joysticks
+
+    table = (getattr(scene, "raw", None) or {}).get("controller", {})
+    config = DeviceConfig.from_mapping(table, str(getattr(scene, "path", None) or "<scene>"))
+    count = init_joysticks()
+    if kind is None:
+        kind = "controller" if count else "keyboard"
+    lim = (scene.params.m_alpha_max, scene.params.m_hs_max)
+    if kind == "controller":
+        return kind, GameController(config, *lim)
+    return kind, KeyboardInput(config, *lim)
+
+
+def cmd_play(args: Any) -> int:
+    """``skeleton play SCENE [--input] [--speed] [--duration] [--backend] [--out]
+    [--screenshot] [--json]``."""
+    from .runlog import RunLogWriter
+    from .runner import RunSession, load_scene_track, make_input, make_stepper, run_meta
+    from .scene import load_scene
+
+    if not args.speed > 0:
+        raise ValueError(f"--speed must be > 0, got {args.speed}")
+    scene = load_scene(args.scene).with_overrides(backend=args.backend, duration=args.duration)
+    kind = args.input
+    if kind == "autopilot":
+        scene = replace(scene, inputs=replace(scene.inputs, mode="autopilot"))
+    track = load_scene_track(scene, progress=not args.json)
+    stepper = make_stepper(scene, track)
+    if kind in ("script", "autopilot"):
+        source = make_input(scene, track, stepper)
+    else:
+        kind, source = make_device(kind, scene)
+    if kind in ("controller", "keyboard") and _headless() and args.duration is None:
+        raise SkeletonError("interactive input without a display needs --duration "
+                            "(or use --input script / autopilot)")
+    out = Path(args.out or scene.log or f"runs/{scene.name}_play.npz")
+    meta = dict(run_meta(scene, track, stepper.backend), mode="play", input=kind,
+                play_speed=args.speed)
+    finish = track.finish_station if scene.stop.at_finish else None
+    timing = tuple(track.timing_points)
+
+    def new_session(attempt: int) -> RunSession:
+        writer = RunLogWriter(attempt_path(out, attempt), meta)
+        return RunSession(stepper, source, writer, scene.duration, finish, scene.stop.max_gap,
+                          timing)
+
+    options = LoopOptions(speed=args.speed, hold_at_end=not _headless()
+                          and kind in ("controller", "keyboard"),
+                          screenshot=args.screenshot, label=kind)
+    screen = open_window(options.size, f"Skeleton - {scene.name}")
+    renderer = renderer_for(track, options.size, scene.params.m_alpha_max,
+                            scene.params.m_hs_max)
+    loop = PlayLoop(new_session, renderer, screen, source, timing=timing, options=options)
+    try:
+        result = loop.run()
+    finally:
+        pygame.display.quit()
+    _report(result, args.json)
+    return 0
+
+
+def cmd_replay(args: Any) -> int:
+    """``skeleton replay RUN.npz [--speed] [--screenshot] [--duration]``."""
+    from track_builder.track import load_track
+
+    if not args.speed > 0:
+        raise ValueError(f"--speed must be > 0, got {args.speed}")
+    log = read_runlog(args.log)
+    name = log.meta.get("track")
+    if not name:
+        raise SkeletonError(f"{args.log}: the run log names no track (meta 'track')")
+    track = load_track(name, progress=False)
+    options = LoopOptions(speed=args.speed, screenshot=args.screenshot,
+                          max_wall=args.duration, hold_at_end=not _headless(), label="replay")
+    params = log.meta.get("params", {})
+    screen = open_window(options.size, f"Skeleton replay - {Path(args.log).name}")
+    renderer = renderer_for(track, options.size, params.get("m_alpha_max", 100.0),
+                            params.get("m_hs_max", 10.0))
+    try:
+        result = ReplayLoop(LogPlayback(log), renderer, screen, options=options).run()
+    finally:
+        pygame.display.quit()
+    _report(result, getattr(args, "json", False))
+    return 0
+
+
+def _report(result: dict[str, Any], as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(result, default=float))
+        return
+    out = sys.stderr
+    for key in ("stop_reason", "sim_time", "frames", "late_frames", "max_lag", "draw_ms_mean",
+                "log", "logs", "replay_time"):
+        if key in result:
+            print(f"  {key}: {result[key]}", file=out)

@@ -1,0 +1,261 @@
+"""pygame drawing of the athlete's view (chapter 4.2): first-person track, map and HUD.
+
+The camera sits at the athlete's head, p_A = p_S + R_B (0.5, 0, 0) (eq. 4.1), looking along
+x' of frame B with z' up. The nearby stretch of the track's section grid is cut into quads,
+shaded (Lambert plus fog), sorted far to near and painted (painter's algorithm). Floor, walls
+and the wall lip have their own colours, and a dark band every ``stripe_every`` metres of
+station passes under the sled for a sense of speed. This module only draws; it never steps
+physics.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pygame
+
+from .telemetry import rotation_matrices
+
+SKY = np.array([128.0, 170.0, 215.0])
+FLOOR = np.array([232.0, 240.0, 250.0])
+WALL = np.array([170.0, 196.0, 228.0])
+LIP = np.array([120.0, 110.0, 100.0])
+STRIPE = np.array([60.0, 95.0, 190.0])
+TIMING = np.array([215.0, 40.0, 40.0])
+LIGHT = np.array([0.35, 0.45, 0.82]) / np.linalg.norm([0.35, 0.45, 0.82])
+
+
+def head_position(pos: np.ndarray, quat: np.ndarray,
+                  offset: Sequence[float] = (0.5, 0.0, 0.0)) -> np.ndarray:
+    """Athlete head p_A = p_S + R_B offset (eq. 4.1), m, frame N."""
+    rot = rotation_matrices(np.asarray(quat, dtype=float)[None])[0]
+    return np.asarray(pos, dtype=float) + rot @ np.asarray(offset, dtype=float)
+
+
+@dataclass
+class ViewState:
+    """What one picture shows.
+
+    t : sim time, s.  pos : (3,) centre of mass, m.  quat : (4,) scalar first.  vel : (3,) m/s.
+    s : station of the centre of mass, m.  g_load : specific force / g.  m_alpha, m_hs : N m.
+    splits : (name, time s) of the timing points passed so far.  play_speed : sim s per wall s.
+    lag : how far the simulation is behind the wall clock, s.  late : lag is beyond tolerance.
+    paused : loop paused.  label : input source or "replay".  message : extra status text.
+    """
+
+    t: float
+    pos: np.ndarray
+    quat: np.ndarray
+    vel: np.ndarray
+    s: float
+    g_load: float = 1.0
+    m_alpha: float = 0.0
+    m_hs: float = 0.0
+    splits: list[tuple[str, float]] = field(default_factory=list)
+    play_speed: float = 1.0
+    lag: float = 0.0
+    late: bool = False
+    paused: bool = False
+    label: str = ""
+    message: str = ""
+
+
+class Renderer:
+    """Draws :class:`ViewState` pictures of one track.
+
+    points : (K, I, 3) section grid points, m, with stations ``s`` (K,) and lateral parameter
+    ``w`` (I,) (w = 0 on the profile line).  timing : (name, station m) pairs drawn as red
+    lines.  floor_half_width : |w| below it is floor, m.  view_distance : m of track drawn
+    ahead.  fov : horizontal field of view, deg.
+    """
+
+    def __init__(self, size: tuple[int, int], s: np.ndarray, w: np.ndarray, points: np.ndarray,
+                 timing: Sequence[tuple[str, float]] = (), m_alpha_max: float = 100.0,
+                 m_hs_max: float = 10.0, floor_half_width: float = 0.625,
+                 view_distance: float = 90.0, fov: float = 80.0, stripe_every: float = 5.0,
+                 across_step: int = 2, eye_offset: Sequence[float] = (0.5, 0.0, 0.0)) -> None:
+        points = np.asarray(points, dtype=float)
+        if points.ndim != 3 or points.shape[2] != 3 or points.shape[:2] != (len(s), len(w)):
+            raise ValueError(f"points must be ({len(s)}, {len(w)}, 3), got {points.shape}")
+        self.size = (int(size[0]), int(size[1]))
+        self.s = np.asarray(s, dtype=float)
+        cols = np.arange(0, len(w), max(1, across_step))
+        if cols[-1] != len(w) - 1:
+            cols = np.append(cols, len(w) - 1)
+        self.w = np.asarray(w, dtype=float)[cols]
+        self.points = points[:, cols, :]
+        self.timing = [(str(n), float(st)) for n, st in timing]
+        self.m_alpha_max, self.m_hs_max = m_alpha_max, m_hs_max
+        self.floor_half_width = floor_half_width
+        self.view_distance, self.stripe_every = view_distance, stripe_every
+        self.eye_offset = np.asarray(eye_offset, dtype=float)
+        self.focal = 0.5 * self.size[0] / math.tan(math.radians(fov) / 2.0)
+        # colour of each quad column: floor, wall, top lip
+        wc = 0.5 * (self.w[1:] + self.w[:-1])
+        base = np.where(np.abs(wc)[:, None] <= floor_half_width, FLOOR, WALL)
+        base[0], base[-1] = LIP, LIP
+        self._col_base = base
+        box = int(min(180, self.size[1] // 3))
+        self._map = _TrackMap(self.points[:, int(np.argmin(np.abs(self.w))), :2], box)
+        self.show_map = True
+        self.font = pygame.font.Font(None, 22)
+        self.big = pygame.font.Font(None, 44)
+        self.quads_drawn = 0
+
+    @classmethod
+    def from_grid(cls, size: tuple[int, int], grid, **kwargs) -> Renderer:
+        """Renderer of a :class:`track_builder.grid.SectionGrid`."""
+        return cls(size, grid.s, grid.w, grid.points, **kwargs)
+
+    # -- geometry ---------------------------------------------------------------------
+    def rows_ahead(self, station: float) -> np.ndarray:
+        """Section indices drawn for a sled at ``station``: dense near, sparse far."""
+        d = [-1.0]
+        step = 0.25
+        while d[-1] < self.view_distance:
+            d.append(d[-1] + step)
+            step = min(step * 1.06, 4.0)
+        idx = np.searchsorted(self.s, station + np.asarray(d))
+        idx = np.unique(np.clip(idx, 0, len(self.s) - 1))
+        return idx
+
+    def project(self, pts: np.ndarray, eye: np.ndarray, rot: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """Screen pixels (..., 2) and depth along x' (...,) m of world points (..., 3)."""
+        cam = (pts - eye) @ rot  # rows are R^T (p - eye): x' forward, y' left, z' up
+        depth = cam[..., 0]
+        safe = np.where(depth > 1e-6, depth, 1e-6)
+        px = 0.5 * self.size[0] - self.focal * cam[..., 1] / safe
+        py = 0.5 * self.size[1] - self.focal * cam[..., 2] / safe
+        return np.stack([px, py], axis=-1), depth
+
+    def quads(self, view: ViewState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Visible quads, far to near: screen corners (n, 4, 2), colours (n, 3), depth (n,)."""
+        rot = rotation_matrices(np.asarray(view.quat, dtype=float)[None])[0]
+        eye = head_position(view.pos, view.quat, self.eye_offset)
+        rows = self.rows_ahead(view.s)
+        if len(rows) < 2:
+            return np.zeros((0, 4, 2)), np.zeros((0, 3)), np.zeros(0)
+        pts = self.points[rows]                                  # (R, C, 3)
+        scr, depth = self.project(pts, eye, rot)
+        corners = np.stack([pts[:-1, :-1], pts[:-1, 1:], pts[1:, 1:], pts[1:, :-1]], axis=2)
+        scr_c = np.stack([scr[:-1, :-1], scr[:-1, 1:], scr[1:, 1:], scr[1:, :-1]], axis=2)
+        dep_c = np.stack([depth[:-1, :-1], depth[:-1, 1:], depth[1:, 1:], depth[1:, :-1]],
+                         axis=2)
+        centre = corners.mean(axis=2)
+        normal = np.cross(corners[..., 2, :] - corners[..., 0, :],
+                          corners[..., 3, :] - corners[..., 1, :])
+        normal /= np.linalg.norm(normal, axis=-1, keepdims=True) + 1e-12
+        facing = np.einsum("rcj,rcj->rc", normal, eye - centre)
+        normal *= np.where(facing < 0, -1.0, 1.0)[..., None]
+        light = 0.5 + 0.5 * np.clip(normal @ LIGHT, 0.0, 1.0)
+        colour = np.broadcast_to(self._col_base, light.shape + (3,)).copy()
+        s0, s1 = self.s[rows[:-1]], self.s[rows[1:]]
+        band = np.floor(s1 / self.stripe_every) > np.floor(s0 / self.stripe_every)
+        floor_cols = np.abs(0.5 * (self.w[1:] + self.w[:-1])) <= self.floor_half_width
+        colour[band[:, None] & floor_cols[None, :]] = STRIPE
+        for _, st in self.timing:
+            colour[(s0 <= st) & (st < s1)] = TIMING
+        colour *= light[..., None]
+        dist = dep_c.mean(axis=2)
+        fog = np.clip(dist / self.view_distance, 0.0, 1.0)[..., None] ** 1.5 * 0.85
+        colour = colour * (1 - fog) + SKY * fog
+        visible = dep_c.min(axis=2) > 0.05
+        w, h = self.size
+        on_screen = ((scr_c[..., 0].max(axis=2) >= 0) & (scr_c[..., 0].min(axis=2) < w)
+                     & (scr_c[..., 1].max(axis=2) >= 0) & (scr_c[..., 1].min(axis=2) < h))
+        keep = visible & on_screen
+        scr_k, col_k, dist_k = scr_c[keep], colour[keep], dist[keep]
+        order = np.argsort(-dist_k, kind="stable")
+        return scr_k[order], col_k[order], dist_k[order]
+
+    # -- drawing ----------------------------------------------------------------------
+    def draw(self, surface: pygame.Surface, view: ViewState) -> None:
+        """Paint the whole picture of ``view`` onto ``surface``."""
+        surface.fill(tuple(int(c) for c in SKY))
+        scr, col, _ = self.quads(view)
+        scr = np.clip(scr, -4 * self.size[0], 4 * self.size[0]).astype(int).tolist()
+        col = np.clip(col, 0, 255).astype(int).tolist()
+        poly = pygame.draw.polygon
+        for corners, colour in zip(scr, col, strict=True):
+            poly(surface, colour, corners)
+        self.quads_drawn = len(scr)
+        if self.show_map:
+            self._map.draw(surface, view.pos[:2], (self.size[0] - self._map.box - 10, 10))
+        self._hud(surface, view)
+
+    def _text(self, surface: pygame.Surface, text: str, xy: tuple[int, int],
+              colour: tuple[int, int, int] = (20, 20, 30), big: bool = False) -> None:
+        font = self.big if big else self.font
+        surface.blit(font.render(text, True, colour), xy)
+
+    def _bar(self, surface: pygame.Surface, label: str, value: float, limit: float,
+             xy: tuple[int, int]) -> None:
+        x, y = xy
+        width, height = 160, 12
+        pygame.draw.rect(surface, (235, 235, 240), (x, y, width, height))
+        frac = max(-1.0, min(1.0, value / limit)) if limit > 0 else 0.0
+        mid = x + width // 2
+        span = int(round(frac * width / 2))
+        rect = (mid, y, span, height) if span >= 0 else (mid + span, y, -span, height)
+        pygame.draw.rect(surface, (40, 90, 200), rect)
+        pygame.draw.line(surface, (20, 20, 30), (mid, y - 2), (mid, y + height + 2))
+        self._text(surface, f"{label} {value:+6.1f} N m", (x + width + 8, y - 2))
+
+    def _hud(self, surface: pygame.Surface, view: ViewState) -> None:
+        speed = float(np.linalg.norm(view.vel)) * 3.6
+        self._text(surface, f"{speed:5.1f} km/h", (12, 10), big=True)
+        self._text(surface, f"{view.g_load:4.2f} g", (12, 46), big=True)
+        self._text(surface, f"t {view.t:7.2f} s   s {view.s:7.1f} m", (12, 84))
+        y = 106
+        for name, t in view.splits[-6:]:
+            self._text(surface, f"{name}: {t:6.2f} s", (12, y))
+            y += 20
+        h = self.size[1]
+        self._bar(surface, "M_alpha", view.m_alpha, self.m_alpha_max, (12, h - 44))
+        self._bar(surface, "M_HS   ", view.m_hs, self.m_hs_max, (12, h - 24))
+        status = f"{view.play_speed:g}x  {view.label}"
+        if view.paused:
+            status += "  PAUSED"
+        self._text_right(surface, status, h - 26)
+        if view.late:
+            self._text_right(surface, f"behind by {view.lag * 1e3:.0f} ms", h - 48,
+                             colour=(220, 20, 20))
+        if view.message:
+            width = self.big.size(view.message)[0]
+            self._text(surface, view.message, ((self.size[0] - width) // 2, 12),
+                       colour=(200, 20, 20), big=True)
+
+    def _text_right(self, surface: pygame.Surface, text: str, y: int,
+                    colour: tuple[int, int, int] = (20, 20, 30)) -> None:
+        self._text(surface, text, (self.size[0] - self.font.size(text)[0] - 12, y), colour)
+
+
+class _TrackMap:
+    """Small top view of the profile line with the sled's position."""
+
+    def __init__(self, xy: np.ndarray, box: int = 180) -> None:
+        step = max(1, len(xy) // 1500)
+        xy = np.asarray(xy, dtype=float)[::step]
+        lo, hi = xy.min(axis=0), xy.max(axis=0)
+        self.lo = lo
+        self.scale = (box - 16) / max(float(np.max(hi - lo)), 1e-9)
+        self.box = box
+        self.offset = 8 + 0.5 * ((box - 16) - (hi - lo) * self.scale)
+        self.surface = pygame.Surface((box, box), pygame.SRCALPHA)
+        self.surface.fill((255, 255, 255, 150))
+        pts = self.to_px(xy)
+        if len(pts) > 1:
+            pygame.draw.lines(self.surface, (30, 40, 70), False, pts.tolist(), 2)
+
+    def to_px(self, xy: np.ndarray) -> np.ndarray:
+        p = (np.asarray(xy, dtype=float) - self.lo) * self.scale + self.offset
+        return np.stack([p[..., 0], self.box - p[..., 1]], axis=-1).astype(int)
+
+    def draw(self, surface: pygame.Surface, xy: np.ndarray, at: tuple[int, int]) -> None:
+        surface.blit(self.surface, at)
+        px = self.to_px(xy)
+        pygame.draw.circle(surface, (220, 30, 30), (at[0] + int(px[0]), at[1] + int(px[1])), 5)
