@@ -60,6 +60,7 @@ def _add_replay(sub) -> None:
     p.add_argument("--speed", type=float, default=1.0)
     p.add_argument("--screenshot", help="save the last drawn frame to this PNG")
     p.add_argument("--duration", type=float, help="stop after this much wall time, s")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=_lazy("skeleton_exudyn.play:cmd_replay"))
 
 
