@@ -42,10 +42,10 @@ def line(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.column_stack([x, y, -SLOPE * s]), h, k
 
 
-def angles(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def angles(t: np.ndarray, v0: float = V0) -> tuple[np.ndarray, np.ndarray]:
     """(yaw, pitch, roll) (n,3) and their rates (n,3) of the synthetic sled at times t."""
-    s = S0 + V0 * t + 0.5 * ACC * t * t
-    sd = V0 + ACC * t
+    s = S0 + v0 * t + 0.5 * ACC * t * t
+    sd = v0 + ACC * t
     _, h, k = line(s)
     yaw = h + YAW_AMP * np.sin(YAW_W * t)
     pitch = np.full_like(t, np.arctan(SLOPE))
@@ -76,10 +76,10 @@ def omega_n(ypr: np.ndarray, rates: np.ndarray) -> np.ndarray:
     return np.einsum("nij,nj->ni", rotation_matrices(quat_from_ypr(ypr)), wb)
 
 
-def kinematics(t: np.ndarray) -> dict[str, np.ndarray]:
-    """Exact pos, vel, quat, omega, s, u of the synthetic sled at times t."""
-    s = S0 + V0 * t + 0.5 * ACC * t * t
-    sd = V0 + ACC * t
+def kinematics(t: np.ndarray, v0: float = V0) -> dict[str, np.ndarray]:
+    """Exact pos, vel, quat, omega, s, u of the synthetic sled at times t (start speed v0)."""
+    s = S0 + v0 * t + 0.5 * ACC * t * t
+    sd = v0 + ACC * t
     u = U_AMP * np.sin(U_W * t)
     ud = U_AMP * U_W * np.cos(U_W * t)
     c, h, k = line(s)
@@ -88,17 +88,17 @@ def kinematics(t: np.ndarray) -> dict[str, np.ndarray]:
     pos = c + u[:, None] * left
     vel = (sd * (1 - k * u))[:, None] * tang + ud[:, None] * left
     vel[:, 2] = -SLOPE * sd
-    ypr, rates = angles(t)
+    ypr, rates = angles(t, v0)
     return {"pos": pos, "vel": vel, "quat": quat_from_ypr(ypr), "omega": omega_n(ypr, rates),
             "s": s, "u": u, "ypr": ypr, "rates": rates}
 
 
 def make_descent(path: Path, n: int = 600, track: str = "synthetic_outline",
-                 result: bool = True, seed: int = 7) -> Path:
+                 result: bool = True, seed: int = 7, v0: float = V0) -> Path:
     """Write the synthetic descent as a run log of n rows (dt = 0.01 s) to path."""
     rng = np.random.default_rng(seed)
     t = DT * np.arange(n)
-    kin = kinematics(t)
+    kin = kinematics(t, v0)
     roll = kin["ypr"][:, 2]
     lam = (MASS * 9.81 * np.cos(roll) / 4)[:, None] * (1 + 0.05 * rng.standard_normal((n, 4)))
     lam[n // 3, 1] = -12.0  # one step of tension on contact 2
