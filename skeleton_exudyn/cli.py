@@ -67,8 +67,10 @@ def _add_replay(sub) -> None:
 def _add_report(sub) -> None:
     p = sub.add_parser("report", help="telemetry figures and summary from run logs")
     p.add_argument("logs", nargs="+", help="one run log, or two to compare")
-    p.add_argument("--out", help="output folder")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--out", help="output folder (default: <log stem>_report beside the log)")
+    p.add_argument("--no-track", action="store_true",
+                   help="do not load the track; draw without its outline")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=_lazy("skeleton_exudyn.report:cmd_report"))
 
 
