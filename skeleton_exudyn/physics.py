@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .kinematics import g_local_nb, rotation_nb
+from .kinematics import g_global_nb, g_local_nb, rotation_nb
 from .params import G, SledParams
 
 NQ = 8
@@ -288,8 +288,9 @@ def forces_nb(q, qd, prm, m_alpha, m_hs, lam, mode, rot, gl, V, Nn, T, L, J, S,
     mode MODE_COMPLIANT: normal forces from the compliant law (Nf, dNq, dNqd (4, 8) written);
     MODE_BILATERAL: the normal forces are the constraints' multipliers; friction uses |lam|.
     W (8, 4) = dQ_friction / dN_k (thesis eq. 3.12). Geometric terms (dJ/dq, dn/dq) are left
-    out of the Jacobians: they are small against the stiffness and damping terms, and only
-    Newton's convergence rate depends on them.
+    out of the Jacobians (the friction's turn with the runner's yaw about n is kept): they
+    are small against the stiffness and damping terms, and only Newton's convergence rate
+    depends on them.
     """
     for i in range(8):
         Q[i] = 0.0
@@ -321,6 +322,9 @@ def forces_nb(q, qd, prm, m_alpha, m_hs, lam, mode, rot, gl, V, Nn, T, L, J, S,
         dQq[4, 5] += 2.0 * m_hs
         dQq[5, 4] -= 2.0 * m_hs
         dQq[6, 3] += 2.0 * m_hs
+    gg = np.zeros((3, 4))
+    if want_jac:
+        g_global_nb(q[3:7], gg)
     f = np.zeros(3)
     wf = np.zeros(3)
     a3 = np.zeros((3, 3))
@@ -374,6 +378,19 @@ def forces_nb(q, qd, prm, m_alpha, m_hs, lam, mode, rot, gl, V, Nn, T, L, J, S,
                 for j in range(8):
                     dQq[r, j] += col * dNq[k, j]
                     dQqd[r, j] += col * dNqd[k, j]
+        # yaw of the runner direction about n (body rotation, toe): t -> t + phi l,
+        # l -> l - phi t, delta -> delta - phi; dphi/dq = (0, n^T G(e), +-toe)
+        for i in range(3):
+            f[i] = nk * (-mu * sg * L[k, i] + sat * T[k, i] + dsat * cs * L[k, i]
+                         - mu * dsg * vlat * T[k, i])
+        for r in range(8):
+            acc = 0.0
+            for i in range(3):
+                acc += J[k, i, r] * f[i]
+            for j in range(4):
+                dphi = Nn[k, 0] * gg[0, j] + Nn[k, 1] * gg[1, j] + Nn[k, 2] * gg[2, j]
+                dQq[r, 3 + j] += acc * dphi
+            dQq[r, 7] += acc * (prm[P_TOE] if k < 2 else -prm[P_TOE])
         # velocity dependence of the friction directions: d delta/dv and d sg/dv
         v2 = vlong * vlong + vlat * vlat + 1e-12
         for i in range(3):

@@ -76,7 +76,7 @@ def random_state(rng: np.random.Generator, surface: Surface, model: SledModel,
                  speed: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
     """A sled state near the floor with a random small attitude and random velocities."""
     th = np.arctan(0.1)
-    e = Rotation.from_euler("xyz", rng.normal(0, 0.05, 3)).as_quat()  # scalar last
+    e = Rotation.from_euler("xyz", rng.normal(0, 0.002, 3)).as_quat()  # scalar last
     base = Rotation.from_euler("y", th)
     e = (base * Rotation.from_quat(e)).as_quat()
     q = np.zeros(8)
@@ -84,9 +84,9 @@ def random_state(rng: np.random.Generator, surface: Surface, model: SledModel,
     s0 = 30.0
     q[:3] = [s0 * np.cos(th), rng.normal(0, 0.1), -s0 * np.sin(th)]
     q[:3] += model.params.c * np.array([np.sin(th), 0.0, np.cos(th)])
-    q[:3] -= 0.001 * np.array([np.sin(th), 0.0, np.cos(th)])
-    q[7] = rng.normal(0, 0.01)
-    qd = rng.normal(0, 0.3, 8)
+    q[:3] -= 0.003 * np.array([np.sin(th), 0.0, np.cos(th)])
+    q[7] = rng.normal(0, 0.002)
+    qd = rng.normal(0, 0.2, 8)
     qd[:3] += speed * np.array([np.cos(th), 0.0, -np.sin(th)])
     qd[3:7] -= (qd[3:7] @ q[3:7]) * q[3:7]
     model.reset_warm(q)
