@@ -2,10 +2,12 @@
 
 import numpy as np
 import pytest
+from numba import njit
 
 from track_builder.bench_query import arc_path, standard_grid, straight_path
-from track_builder.mesh import OUT_FACE, TrackMesh
-from track_builder.surface import Surface
+from track_builder.grid import SectionGrid
+from track_builder.mesh import OUT_FACE, TrackMesh, centroid_lookup_nb
+from track_builder.surface import OUT_S, OUT_SIZE, Surface
 
 
 @pytest.fixture(scope="module")
@@ -65,8 +67,6 @@ def test_degenerate_grid_refused():
     g = standard_grid(4)
     pts = g.points.copy()
     pts[1] = pts[0]  # two coincident sections: zero-area triangles
-    from track_builder.grid import SectionGrid
-
     bad = SectionGrid(s=g.s, w=g.w, points=pts, u=g.u, segment=g.segment)
     with pytest.raises(ValueError, match="degenerate"):
         TrackMesh.from_grid(bad)
@@ -111,3 +111,24 @@ def test_flat_floor_centroid_and_smooth_distance_agree():
     x = e.point + 0.01 * e.normal
     np.testing.assert_allclose(mesh.nearest_centroid(x).dist, 0.01, atol=1e-12)
     np.testing.assert_allclose(surf.closest(x).dist, 0.01, atol=1e-12)
+
+
+@njit
+def _lookup_in_njit(arrays, xs, warm):
+    out = np.empty((xs.shape[0], OUT_SIZE))
+    for j in range(xs.shape[0]):
+        centroid_lookup_nb(arrays, xs[j, 0], xs[j, 1], xs[j, 2], warm[j, 0], warm[j, 1], out[j])
+    return out
+
+
+def test_kernel_with_the_smooth_kernels_signature(mesh):
+    rng = np.random.default_rng(5)
+    f = rng.integers(0, mesh.n_triangles, 100)
+    x = mesh.centroids[f] + rng.normal(0, 0.01, (100, 3))
+    cold = mesh.nearest_centroid(x)
+    # warm (s, w) as a step loop feeds back out[OUT_S], out[OUT_W]; NaN -> global search
+    warm = np.column_stack([cold.s + rng.uniform(-0.3, 0.3, 100), cold.w])
+    warm[:5] = np.nan
+    out = _lookup_in_njit(mesh.arrays, x, warm)
+    np.testing.assert_array_equal(out[:, OUT_FACE], cold.raw[:, OUT_FACE])
+    np.testing.assert_array_equal(out[:, OUT_S], cold.s)

@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 
 from track_builder.grid import SectionGrid
-from track_builder.surface import OUT_ITER, OUT_SIZE, Closest
+from track_builder.surface import OUT_ITER, OUT_SIZE, Closest, _bins, _locate
 
 EXPORT_SUFFIXES = (".stl", ".obj", ".ply", ".glb")
 
@@ -33,12 +33,64 @@ WINDOW = 2  # cells searched on each side of the warm cell per round
 ROUNDS = 8  # window re-centrings before the global search
 
 
-def _unit(v: np.ndarray, what: str) -> np.ndarray:
-    n = np.linalg.norm(v, axis=1)
-    bad = ~(n > 0)
-    if np.any(bad):
-        raise ValueError(f"degenerate triangle: zero {what} at face {int(np.argmax(bad))}")
-    return v / n[:, None]
+@njit(cache=True, fastmath=False)
+def _frames_nb(P, centroids, normals, tangents, bitangents):
+    """Per-triangle centroid, unit normal, unit s tangent and bitangent from grid points P.
+
+    The tangent is the cell's s direction (mean of its two s edges) projected into the
+    triangle's plane. Returns the first degenerate face index, or -1.
+    """
+    K, I = P.shape[0], P.shape[1]
+    for k in range(K - 1):
+        for i in range(I - 1):
+            f0 = 2 * (k * (I - 1) + i)
+            es0 = P[k + 1, i, 0] - P[k, i, 0] + P[k + 1, i + 1, 0] - P[k, i + 1, 0]
+            es1 = P[k + 1, i, 1] - P[k, i, 1] + P[k + 1, i + 1, 1] - P[k, i + 1, 1]
+            es2 = P[k + 1, i, 2] - P[k, i, 2] + P[k + 1, i + 1, 2] - P[k, i + 1, 2]
+            for t in range(2):
+                f = f0 + t
+                # (v00, v10, v11) or (v00, v11, v01)
+                if t == 0:
+                    ak, ai, bk, bi, ck, ci = k, i, k + 1, i, k + 1, i + 1
+                else:
+                    ak, ai, bk, bi, ck, ci = k, i, k + 1, i + 1, k, i + 1
+                e1x = P[bk, bi, 0] - P[ak, ai, 0]
+                e1y = P[bk, bi, 1] - P[ak, ai, 1]
+                e1z = P[bk, bi, 2] - P[ak, ai, 2]
+                e2x = P[ck, ci, 0] - P[ak, ai, 0]
+                e2y = P[ck, ci, 1] - P[ak, ai, 1]
+                e2z = P[ck, ci, 2] - P[ak, ai, 2]
+                nx = e1y * e2z - e1z * e2y
+                ny = e1z * e2x - e1x * e2z
+                nz = e1x * e2y - e1y * e2x
+                nn = np.sqrt(nx * nx + ny * ny + nz * nz)
+                if not nn > 0.0:
+                    return f
+                nx /= nn
+                ny /= nn
+                nz /= nn
+                d = es0 * nx + es1 * ny + es2 * nz
+                tx = es0 - d * nx
+                ty = es1 - d * ny
+                tz = es2 - d * nz
+                tn = np.sqrt(tx * tx + ty * ty + tz * tz)
+                if not tn > 0.0:
+                    return f
+                tx /= tn
+                ty /= tn
+                tz /= tn
+                for j in range(3):
+                    centroids[f, j] = (P[ak, ai, j] + P[bk, bi, j] + P[ck, ci, j]) / 3.0
+                normals[f, 0] = nx
+                normals[f, 1] = ny
+                normals[f, 2] = nz
+                tangents[f, 0] = tx
+                tangents[f, 1] = ty
+                tangents[f, 2] = tz
+                bitangents[f, 0] = ny * tz - nz * ty
+                bitangents[f, 1] = nz * tx - nx * tz
+                bitangents[f, 2] = nx * ty - ny * tx
+    return -1
 
 
 @dataclass(frozen=True, eq=False)
@@ -76,15 +128,14 @@ class TrackMesh:
         faces[:, :, 1] = np.stack([v00, v11, v01], axis=-1)
         faces = faces.reshape(-1, 3)
         vertices = P.reshape(-1, 3)
-        a, b, c = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
-        centroids = (a + b + c) / 3.0
-        normals = _unit(np.cross(b - a, c - a), "normal")
-        # s direction of the cell: mean of its two s-edges, shared by both triangles
-        es = (P[1:, :-1] - P[:-1, :-1]) + (P[1:, 1:] - P[:-1, 1:])
-        es = np.repeat(es.reshape(-1, 3), 2, axis=0)
-        es -= np.einsum("ij,ij->i", es, normals)[:, None] * normals
-        tangents = _unit(es, "tangent")
-        bitangents = np.cross(normals, tangents)
+        F = len(faces)
+        centroids, normals = np.empty((F, 3)), np.empty((F, 3))
+        tangents, bitangents = np.empty((F, 3)), np.empty((F, 3))
+        bad = _frames_nb(P, centroids, normals, tangents, bitangents)
+        if bad >= 0:
+            k, i = divmod(bad // 2, I - 1)
+            raise ValueError(f"degenerate triangle: zero area or no s direction at face {bad} "
+                             f"(cell k={k}, i={i})")
         return cls(vertices=vertices, faces=faces, centroids=centroids, normals=normals,
                    tangents=tangents, bitangents=bitangents,
                    s=np.ascontiguousarray(grid.s, dtype=np.float64),
@@ -95,11 +146,12 @@ class TrackMesh:
     def n_triangles(self) -> int:
         return len(self.faces)
 
-    @property
+    @cached_property
     def arrays(self) -> tuple[np.ndarray, ...]:
-        """(centroids, normals, tangents, bitangents, s, w, u), what centroid_lookup_nb takes."""
+        """(centroids, normals, tangents, bitangents, s, w, u, s_bins, w_bins): what the
+        nearest-centroid kernels take (the bins locate a cell from (s, w) as the surface does)."""
         return (self.centroids, self.normals, self.tangents, self.bitangents,
-                self.s, self.w, self.u)
+                self.s, self.w, self.u, _bins(self.s), _bins(self.w))
 
     def to_trimesh(self):
         """The mesh as a ``trimesh.Trimesh`` (no vertex merging, so indices are kept)."""
@@ -161,7 +213,7 @@ class TrackMesh:
             if cells.shape[0] != xs.shape[0]:
                 raise ValueError(f"warm must be ({xs.shape[0]}, 2), got {np.shape(warm)}")
         out = np.empty((xs.shape[0], OUT_SIZE))
-        centroid_lookup_batch_nb(self.arrays, xs, cells, out)
+        _centroid_batch_nb(self.arrays, xs, cells, out)
         return Closest.from_raw(out)
 
 
@@ -182,7 +234,26 @@ def _window_best(cen, n_i, x0, x1, x2, k_lo, k_hi, i_lo, i_hi, best_d, best_f):
 
 
 @njit(cache=True, fastmath=False)
-def centroid_lookup_nb(mesh_arrays, x0, x1, x2, k0, i0, out):
+def centroid_lookup_nb(mesh_arrays, x0, x1, x2, s0, w0, out):
+    """Nearest triangle centroid to (x0, x1, x2), m, warm-started from the cell holding (s0, w0).
+
+    Same signature and output layout as ``track_builder.surface.closest_point_nb``, so a
+    physics kernel swaps one for the other and feeds back out[OUT_S], out[OUT_W] as the next
+    warm start; see ``centroid_lookup_cell_nb`` for the search. Non-finite (s0, w0) searches
+    globally. Returns the number of search rounds.
+    """
+    sk, wk, sbins, wbins = mesh_arrays[4], mesh_arrays[5], mesh_arrays[7], mesh_arrays[8]
+    if np.isfinite(s0) and np.isfinite(w0):
+        k0 = _locate(sk, sbins, min(max(s0, sk[0]), sk[sk.shape[0] - 1]), -1)
+        i0 = _locate(wk, wbins, min(max(w0, wk[0]), wk[wk.shape[0] - 1]), -1)
+    else:
+        k0 = -1
+        i0 = -1
+    return centroid_lookup_cell_nb(mesh_arrays, x0, x1, x2, k0, i0, out)
+
+
+@njit(cache=True, fastmath=False)
+def centroid_lookup_cell_nb(mesh_arrays, x0, x1, x2, k0, i0, out):
     """Nearest triangle centroid to (x0, x1, x2), m, searched around the warm cell (k0, i0).
 
     mesh_arrays : ``TrackMesh.arrays``.  Searches a (2 WINDOW + 1)^2-cell window, re-centres
@@ -192,7 +263,7 @@ def centroid_lookup_nb(mesh_arrays, x0, x1, x2, k0, i0, out):
     with the rounds in OUT_ITER and the face in OUT_FACE. Returns the number of rounds (the
     global search counts as ROUNDS + 1).
     """
-    cen, nor, tan, bit, sk, wk, u = mesh_arrays
+    cen, nor, tan, bit, sk, wk, u = mesh_arrays[:7]
     n_k = sk.shape[0] - 1
     n_i = wk.shape[0] - 1
     best_d = np.inf
@@ -254,8 +325,7 @@ def centroid_lookup_nb(mesh_arrays, x0, x1, x2, k0, i0, out):
 
 
 @njit(cache=True, fastmath=False)
-def centroid_lookup_batch_nb(mesh_arrays, xs, cells, out):
-    """Batch ``centroid_lookup_nb``: xs (n, 3), cells (n, 2) int warm cells, out (n, OUT_SIZE)."""
+def _centroid_batch_nb(mesh_arrays, xs, cells, out):
     for j in range(xs.shape[0]):
-        centroid_lookup_nb(mesh_arrays, xs[j, 0], xs[j, 1], xs[j, 2], cells[j, 0], cells[j, 1],
-                           out[j])
+        centroid_lookup_cell_nb(mesh_arrays, xs[j, 0], xs[j, 1], xs[j, 2], cells[j, 0],
+                                cells[j, 1], out[j])
