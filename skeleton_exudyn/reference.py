@@ -32,22 +32,48 @@ default because it is the algorithm being reproduced.
 Convergence test (tolerance 1e-12, k_max = 20 as in the thesis), scaled: each block of the
 residual (force rows, constraint rows) is divided by the size of the terms it sums, the
 largest row of ``|M| |x_ddot| + |C_x^T - W| |lambda| + |f|`` (and of the step-n terms; for
-the constraint rows ``|C_x| |x_ddot| + |convective|``), so the test is
+the constraint rows ``|C_x| (|x_ddot| + |f| / diag M) + |convective|``, the second term
+being the acceleration scale of the applied forces, since C_x x_ddot is near zero while the
+sled slides along the ice), so the test is
 ``max |r| <= tol * (size of what was summed)``: unit-free, and 1e-12 stays about 5000 times
 above the rounding floor of the sum whatever the force scale (1 N or 10 kN).
+The sled's terms carry evaluation noise well above that (closest points on the spline
+surface: normals to about 1e-12, so the finite-difference convective term of the gaps to
+about 1e-8 m/s^2; compliant normal forces k_n * gap to about 1e-8 N): an iteration that has
+stopped improving (residual above half its best so far, after two corrections at least) with
+a scaled residual at or below ``floor_tol`` (1e-8) is accepted "at the noise floor" and
+reported as such (``StepReport.at_floor``); anything else is iterated up to k_max and then
+raises :class:`SolverFailure`.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from .errors import SolverFailure
+from .errors import LeftTrack, NonFiniteState, SolverFailure
+from .exudyn_backend import MAX_CM_DISTANCE, OUT_DIST, OUT_S, OUT_U
+from .kinematics import g_global_nb
+from .params import G, SledParams
+from .physics import S_BEYOND, S_DELTA, S_DIST, S_S, S_U, SledModel, initial_state
+from .rigidbody import (
+    ALPHA,
+    EP,
+    N_COORDS,
+    ep_constraint,
+    ep_convective,
+    quadratic_velocity,
+    quadratic_velocity_jacobians,
+    sled_mass_matrix,
+)
+from .stepping import SledState, StepDiagnostics
 
 TOLERANCE = 1e-12
 MAX_ITERATIONS = 20
+FLOOR_TOLERANCE = 1e-8
 WEIGHTINGS = ("thesis", "consistent")
 
 
@@ -115,11 +141,13 @@ class StepReport:
     iterations : Newton corrections (step 5 of 3.5.1) before the residual met the tolerance.
     residual : final scaled residual (see module docstring).
     projections : Gauss-Newton position corrections in the accepted iterate.
+    at_floor : the step was accepted at the model's noise floor (``floor_tol``), not at tol.
     """
 
     iterations: int
     residual: float
     projections: int
+    at_floor: bool = False
 
 
 class GeneralizedAlpha:
@@ -138,7 +166,7 @@ class GeneralizedAlpha:
     def __init__(self, model: DAEModel, dt: float, rho_inf: float = 0.0, *,
                  tol: float = TOLERANCE, max_iterations: int = MAX_ITERATIONS,
                  position_tol: float = 1e-12, max_projections: int = 12,
-                 weighting: str = "thesis") -> None:
+                 weighting: str = "thesis", floor_tol: float = FLOOR_TOLERANCE) -> None:
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be > 0, got {dt!r}")
         if not tol > 0:
@@ -150,11 +178,13 @@ class GeneralizedAlpha:
         self.model, self.dt, self.weighting = model, float(dt), weighting
         self.params = AlphaParameters.from_rho_inf(rho_inf)
         self.tol, self.max_iterations = float(tol), int(max_iterations)
+        self.floor_tol = max(float(floor_tol), self.tol)
         self.position_tol, self.max_projections = float(position_tol), int(max_projections)
         self.n, self.m = int(model.n_coords), int(model.n_constraints)
         self.t = 0.0
         self.x = self.xd = self.xdd = np.zeros(self.n)
         self.lam = np.zeros(self.m)
+        self.residuals: list[float] = []  # scaled residual of each iterate of the last step
 
     # -- constraint corrections (step 3) ------------------------------------------------
     def project_positions(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
@@ -254,6 +284,7 @@ class GeneralizedAlpha:
         xd_pred = self.xd + h * (1.0 - p.gamma) * self.xdd
         a = np.zeros((n + self.m, n + self.m))
         res = np.inf
+        self.residuals = []
         for k in range(self.max_iterations + 1):
             # step 3: Newmark expansions 3.17/3.18, then the constraint corrections
             x, cx, nproj = self.project_positions(x_pred + p.beta * h * h * xdd)
@@ -266,14 +297,20 @@ class GeneralizedAlpha:
             r_x = mrows + one_f * (b @ lam - ev.force) + self._old_f
             r_c = crows + one_f * ev.convective + self._old_cv
             size_x = msize + one_f * (_absprod(b, lam) + _inf(ev.force)) + self._old_f_size
-            size_c = csize + one_f * _inf(ev.convective) + self._old_cv_size
+            size_c = (csize + one_f * _inf(ev.convective) + self._old_cv_size
+                      + _absprod(cw, _free_acceleration(ev)))
             res = max(_inf(r_x) / _size(size_x), _inf(r_c) / _size(size_c) if self.m else 0.0)
+            self.residuals.append(res)
+            self.last_rows = (r_x, r_c, size_x, size_c)
             if not np.isfinite(res):
                 raise SolverFailure(f"non-finite residual in Newton iteration {k}", t1)
-            if res <= self.tol:
+            # converged; or stalled at the noise floor of the model's evaluations
+            at_floor = (res > self.tol and k >= 2 and res <= self.floor_tol
+                        and res > 0.5 * min(self.residuals[:-1]))
+            if res <= self.tol or at_floor:
                 self.t, self.x, self.xd, self.xdd, self.lam = t1, x, xd, xdd, lam
                 self._store_old(ev)
-                return StepReport(k, float(res), nproj), ev
+                return StepReport(k, float(res), nproj, at_floor), ev
             if k == self.max_iterations:
                 break
             # step 5: correction with the iteration matrix
@@ -286,6 +323,13 @@ class GeneralizedAlpha:
             lam = lam + d[n:]
         raise SolverFailure(f"Newton did not converge in {self.max_iterations} iterations "
                             f"(scaled residual {res:.3g} > {self.tol:g})", t1)
+
+
+def _free_acceleration(ev: Evaluation) -> np.ndarray:
+    """|f| / diag(M) (n,): the accelerations the applied forces alone would cause, the
+    natural scale of the constraint rows (C_x x_ddot is near zero for tangential motion)."""
+    d = np.diag(ev.mass)
+    return np.divide(np.abs(ev.force), d, out=np.zeros_like(d), where=d > 0)
 
 
 def _inf(v: np.ndarray) -> float:
@@ -310,3 +354,182 @@ def _solve(a: np.ndarray, b: np.ndarray, t: float) -> np.ndarray:
     if not np.all(np.isfinite(sol)):
         raise SolverFailure("non-finite Newton correction", t)
     return sol
+
+
+# ----------------------------------------------------------------------------- the sled
+
+# m: displacement of the central difference in SledModel.constraint_gamma. The normals carry
+# noise of about 1e-12, so its default 1e-6 m leaves about 1e-4 m/s^2 of noise; 1e-3 m gives
+# about 1e-8 m/s^2 against a truncation error of (1e-3 m * curvature)^2 / 6 relative.
+GAMMA_STEP = 1e-3
+
+
+class SledDAE:
+    """The sled of :class:`skeleton_exudyn.physics.SledModel` as a :class:`DAEModel`.
+
+    Coordinates ``x = (p, e, alpha)`` (8,). ``bilateral``: constraints are the four runner
+    gaps (m) and the Euler-parameter normalization; multiplier k of a gap is minus its
+    normal force (``C_x^T lambda`` enters with a plus sign on the left, so a supporting
+    runner has lambda < 0), and friction is ``W |lambda|``, written ``W diag(sgn lambda)
+    lambda`` with the signs of the current iterate (step 2 of 3.5.1). ``compliant``: only the
+    normalization is a constraint, the normal forces are in f. The inertia terms (mass matrix
+    with the ``G_l^T I G_l`` block, quadratic velocity vector of eq. 3.14) come from
+    :mod:`skeleton_exudyn.rigidbody`; every other force, the gaps and their Jacobians from
+    the sled model. The steering moments ``m_alpha``, ``m_hs`` (N m) are set per step.
+    """
+
+    n_coords = N_COORDS
+
+    def __init__(self, model: SledModel) -> None:
+        self.model, self.params = model, model.params
+        self.bilateral = model.contact == "bilateral"
+        self.n_constraints = 5 if self.bilateral else 1
+        self.m_alpha = self.m_hs = 0.0
+        self._inertia = np.asarray(model.params.inertia, dtype=float)
+        self._cx = np.zeros((self.n_constraints, N_COORDS))
+
+    def constraints(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Gaps (m) and normalization, with their Jacobian (m, 8)."""
+        c_ep, ce = ep_constraint(x[EP])
+        cx = np.zeros((self.n_constraints, N_COORDS))
+        cx[-1, EP] = ce
+        if not self.bilateral:
+            return np.array([c_ep]), cx
+        dist, cq = self.model.constraint(x)
+        cx[:4] = cq
+        return np.append(dist, c_ep), cx
+
+    def normal_forces(self, lam: np.ndarray) -> np.ndarray:
+        """Runner normal forces (4,) of the multipliers, N (+ compression)."""
+        return -np.asarray(lam[:4])
+
+    def evaluate(self, t: float, x: np.ndarray, xd: np.ndarray,
+                 lam: np.ndarray) -> Evaluation:
+        """Terms of 3.16 at (x, xd) with the multipliers ``lam`` of the current iterate."""
+        mdl, e, ed = self.model, x[EP], xd[EP]
+        normal = self.normal_forces(lam) if self.bilateral else None
+        fx, fxd = mdl.force_jacobians(x, xd, self.m_alpha, self.m_hs, normal)
+        f = mdl.generalized_forces(x, xd, self.m_alpha, self.m_hs, normal)
+        w = np.zeros((N_COORDS, self.n_constraints))
+        if self.bilateral:
+            w_fric = mdl.friction_matrix(x, xd)
+            f -= w_fric @ np.abs(normal)  # friction leaves f; it comes back as W lambda
+            w[:, :4] = w_fric * np.where(lam[:4] >= 0.0, 1.0, -1.0)  # step 2: sign rule
+            conv = np.append(mdl.constraint_gamma(x, xd, GAMMA_STEP), ep_convective(ed))
+        else:
+            conv = np.array([ep_convective(ed)])
+        f[EP] += quadratic_velocity(e, ed, self._inertia)
+        qe, qed = quadratic_velocity_jacobians(e, ed, self._inertia)
+        fx[EP, EP] += qe
+        fxd[EP, EP] += qed
+        _, cx = self.constraints(x)
+        p = self.params
+        return Evaluation(sled_mass_matrix(e, p.mass, self._inertia, p.i_alpha), f, fx, fxd,
+                          cx, conv, w)
+
+
+class ReferenceStepper:
+    """One sled on one track stepped by :class:`GeneralizedAlpha` (``stepping.Stepper``).
+
+    Same constructor as :class:`skeleton_exudyn.exudyn_backend.ExudynStepper`:
+    surface : track surface with a closest-point kernel.  params : SledParams.
+    start : StartSpec.  solver : SolverSpec (dt, rho_inf, contact, surface, contact law).
+    mesh : triangle mesh for the centroid mode.  finish_station : m (the run loop stops).
+    The thesis's tolerance 1e-12 and k_max = 20 are used; ``solver.extra`` may set
+    ``reference_tol``, ``reference_max_iterations`` and ``reference_weighting``
+    ("thesis" or "consistent", see :class:`GeneralizedAlpha`).
+    """
+
+    backend = "reference"
+
+    def __init__(self, surface, params: SledParams, start, solver, *, mesh=None,
+                 finish_station: float | None = None) -> None:
+        if solver.contact not in ("compliant", "bilateral"):
+            raise ValueError(f"solver.contact must be compliant or bilateral: {solver.contact!r}")
+        if not (np.isfinite(solver.dt) and solver.dt > 0):
+            raise ValueError(f"solver.dt must be > 0, got {solver.dt!r}")
+        self.surface, self.params, self.start, self.solver = surface, params, start, solver
+        self.mesh, self.finish_station = mesh, finish_station
+        self.dt = float(solver.dt)
+        self.model = SledModel(params, surface, contact=solver.contact,
+                               surface_mode=solver.surface, mesh=mesh,
+                               contact_stiffness=solver.contact_stiffness,
+                               contact_damping=solver.contact_damping)
+        self.dae = SledDAE(self.model)
+        extra = dict(solver.extra or {})
+        self.integrator = GeneralizedAlpha(
+            self.dae, self.dt, solver.rho_inf, tol=float(extra.get("reference_tol", TOLERANCE)),
+            max_iterations=int(extra.get("reference_max_iterations", MAX_ITERATIONS)),
+            position_tol=float(extra.get("reference_position_tol", 1e-12)),
+            weighting=str(extra.get("reference_weighting", "thesis")))
+        self._gg = np.zeros((3, 4))
+        self._ready = False
+
+    def reset(self) -> tuple[SledState, StepDiagnostics]:
+        """Corrected start state (section 4.3.1) with x_ddot_0, lambda_0 from eq. 3.16."""
+        q0, qd0 = initial_state(self.model, self.surface, self.start)
+        self.model.reset_warm(q0)
+        self.dae.m_alpha = self.dae.m_hs = 0.0
+        guess = np.zeros(self.dae.n_constraints)
+        if self.dae.bilateral:
+            guess[:4] = -0.25 * self.params.mass * G  # supporting runners: lambda < 0
+        try:
+            self.integrator.initialize(0.0, q0, qd0, guess)
+        except SolverFailure as exc:
+            raise SolverFailure(f"initial accelerations: {exc}", 0.0, self.start.station) from exc
+        self._ready = True
+        self.last_report = StepReport(0, 0.0, 0)
+        return self._state(), self._diagnostics(self.last_report, 0.0)
+
+    def step(self, m_alpha: float, m_hs: float) -> tuple[SledState, StepDiagnostics]:
+        """Advance by dt with M_alpha (N m, on alpha) and M_HS (N m, about body z')."""
+        if not self._ready:
+            raise RuntimeError("call reset() before step()")
+        if not (np.isfinite(m_alpha) and np.isfinite(m_hs)):
+            raise NonFiniteState(f"steering input not finite ({m_alpha}, {m_hs})",
+                                 self.integrator.t)
+        self.dae.m_alpha, self.dae.m_hs = float(m_alpha), float(m_hs)
+        t0 = time.perf_counter()
+        try:
+            report, _ = self.integrator.step()
+        except SolverFailure as exc:
+            s = float(self.model._cm_warm[0])
+            raise SolverFailure(str(exc).split(": ", 1)[-1], exc.t, s) from exc
+        wall = time.perf_counter() - t0
+        self.last_report = report
+        return self._state(), self._diagnostics(report, wall)
+
+    def _state(self) -> SledState:
+        it = self.integrator
+        q, qd = it.x, it.xd
+        g_global_nb(np.ascontiguousarray(q[EP]), self._gg)
+        return SledState(t=it.t, pos=q[:3].copy(), quat=q[EP].copy(), vel=qd[:3].copy(),
+                         omega=self._gg @ qd[EP], alpha=float(q[ALPHA]),
+                         alpha_dot=float(qd[ALPHA]))
+
+    def _diagnostics(self, report: StepReport, wall: float) -> StepDiagnostics:
+        it, m = self.integrator, self.model
+        q, qd = it.x, it.xd
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))
+                and np.all(np.isfinite(it.lam))):
+            raise NonFiniteState("state or multipliers not finite", it.t)
+        normal = self.dae.normal_forces(it.lam) if self.dae.bilateral else None
+        m.evaluate(q, qd, self.dae.m_alpha, self.dae.m_hs, normal, want_jac=False)
+        sc = m.last_scalars()
+        lam = normal.copy() if normal is not None else m.normal_force_values()
+        cm = m.cm_query(q)
+        s, u, cm_gap = float(cm[OUT_S]), float(cm[OUT_U]), float(cm[OUT_DIST])
+        beyond = sc[:, S_BEYOND] > 0.5
+        if beyond.any():
+            raise LeftTrack(f"contact {int(np.argmax(beyond)) + 1} beyond the wall top", it.t, s)
+        if not abs(cm_gap) <= MAX_CM_DISTANCE:
+            raise LeftTrack(f"centre of mass {cm_gap:.2f} m from the surface", it.t, s)
+        extra = {"tension": float(np.count_nonzero(lam < 0.0)), "cm_gap": cm_gap,
+                 "residual": report.residual, "projections": float(report.projections),
+                 "at_floor": float(report.at_floor),
+                 "ep_lambda": float(it.lam[-1])}
+        return StepDiagnostics(lam=lam, delta=sc[:, S_DELTA].copy(),
+                               iterations=report.iterations, step_wall=wall,
+                               energy=m.energy(q, qd), s=s, u=u, contact_s=sc[:, S_S].copy(),
+                               contact_u=sc[:, S_U].copy(), gap=sc[:, S_DIST].copy(),
+                               beyond_wall=beyond, extra=extra)
