@@ -40,12 +40,15 @@ def bezier(ctrl: np.ndarray, u: np.ndarray, deriv: int = 0) -> np.ndarray:
     return out.reshape((len(np.atleast_1d(u)),) + p.shape[1:])
 
 
-def bezier_arclength_param(ctrl: np.ndarray, n_out: int, n_fine: int = 2000) -> np.ndarray:
-    """Points (n_out, d) of a Bezier curve equally spaced by arc length, ends included."""
+def bezier_at_arclength(ctrl: np.ndarray, fractions: np.ndarray, n_fine: int = 4000
+                        ) -> np.ndarray:
+    """Points (len(fractions), d) of a Bezier curve at the given fractions of its arc length.
+
+    Arc length from a fine polyline (relative error ~1e-7), points evaluated exactly.
+    """
     uf = np.linspace(0.0, 1.0, n_fine)
     pf = bezier(ctrl, uf)
     seg = np.linalg.norm(np.diff(pf, axis=0), axis=1)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
-    targets = np.linspace(0.0, cum[-1], n_out)
-    u = np.interp(targets, cum, uf)
+    u = np.interp(np.asarray(fractions, dtype=float) * cum[-1], cum, uf)
     return bezier(ctrl, u)

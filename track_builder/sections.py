@@ -17,8 +17,9 @@ inner side wall (top to foot): the frame is rotated so 1-4 is vertical and scale
 standard fillet and wall, points 5-8 the (flat) half floor up to the centre, and the outer
 side a Bezier curve with control points 8 (moved to the floor end, 0.625 m), 9 (put on the
 floor, so the wall leaves the floor tangentially) and 10-20 (20 = outer wall top), sampled
-by arc length over the fillet + wall index range. The parametric generator produces the 20
-points from the curve radius, design speed and wall height.
+by arc length over the fillet + wall index range (arc length proportional to w there).
+The parametric generator produces the 20 points from the curve radius, design speed and
+wall height.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import math
 
 import numpy as np
 
-from .bezier import bernstein_matrix, bezier, bezier_arclength_param
+from .bezier import bernstein_matrix, bezier, bezier_at_arclength
 
 N_POINTS = 80
 N_FLOOR, N_FILLET, N_WALL = 10, 12, 18
@@ -108,7 +109,10 @@ def curve_section(marked_m: np.ndarray, direction: str) -> np.ndarray:
     direction "left": the inner side is the left (+y) side, the outer wall on the right.
     """
     ctrl = outer_control_points(marked_m)
-    wall = bezier_arclength_param(ctrl, N_FILLET + N_WALL + 1)[1:]
+    # arc length proportional to w over the fillet + wall index range: the section's speed
+    # |dP/dw| is constant along the outer wall (no kink in the surface's parametrization)
+    ww = _W_SIDE[N_FLOOR:]
+    wall = bezier_at_arclength(ctrl, (ww - HALF_FLOOR) / (ww[-1] - HALF_FLOOR))
     outer = np.concatenate([_YZ_SIDE[:N_FLOOR], wall])
     if direction == "left":
         return _assemble(outer, _YZ_SIDE)

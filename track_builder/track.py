@@ -22,14 +22,14 @@ from .cache import load_entry, store_entry
 from .centerline import CenterLine, CurveInfo, curve_roll_rate, max_roll_rate
 from .errors import TrackSpecError
 from .grid import SectionGrid
-from .sections import equilibrium_point
+from .sections import N_POINTS, equilibrium_point
 from .spec import TrackSpec, load_spec
 
 BUILDER_VERSION = f"{__version__}+geom1"
 TRACKS_DIR = Path(__file__).parent / "tracks"
 
-__all__ = ["Track", "CurveInfo", "load_track", "build_track", "spec_hash", "shipped_tracks",
-           "resolve_track_path", "max_roll_rate"]
+__all__ = ["Track", "CurveInfo", "load_track", "build_track", "describe", "spec_hash",
+           "shipped_tracks", "resolve_track_path", "max_roll_rate"]
 
 
 def shipped_tracks() -> list[str]:
@@ -75,10 +75,7 @@ class Track:
         self.curves: list[CurveInfo] = self.centerline.curves
         z = self.centerline.elevation([spec.station0, spec.finish_station])
         self.drop: float = float(z[0] - z[1])  # m, line start (the start house) to finish
-        tp = [(f"C{c.number} in", c.s_entry) for c in self.curves]
-        tp += [(f"C{c.number} out", c.s_exit) for c in self.curves]
-        tp += list(spec.timing)
-        self.timing_points: list[tuple[str, float]] = sorted(tp, key=lambda t: (t[1], t[0]))
+        self.timing_points: list[tuple[str, float]] = timing_points(spec, self.centerline)
 
     def __repr__(self) -> str:
         return (f"Track({self.name!r}, length={self.length:.1f} m, drop={self.drop:.1f} m, "
@@ -141,26 +138,51 @@ class Track:
         return [curve_roll_rate(self.centerline, c) for c in self.curves]
 
     def summary(self) -> dict:
-        """JSON-able description (no mesh built)."""
-        rate, at = self.max_roll_rate()
-        rates = self.curve_roll_rates()
-        return {
-            "name": self.name, "spec_hash": self.spec_hash, "length": self.length,
-            "start_station": self.start_station, "finish_station": self.finish_station,
-            "drop": self.drop, "segments": len(self.spec.segments),
-            "sections": self.n_sections, "triangles": self.n_triangles,
-            "max_roll_rate": rate, "max_roll_rate_station": at,
-            "elevation_smoothing_error": self.centerline.elevation_error_at_table(),
-            "curves": [{"number": c.number, "name": c.name, "direction": c.direction,
-                        "radius": c.radius, "s_entry": c.s_entry, "s_arc_start": c.s_arc_start,
-                        "s_arc_end": c.s_arc_end, "s_exit": c.s_exit,
-                        "turn_deg": math.degrees(c.turn), "design_speed": c.design_speed,
-                        "max_roll_rate": r[0], "max_roll_rate_station": r[1]}
-                       for c, r in zip(self.curves, rates, strict=True)],
-            "timing_points": [[n, s] for n, s in self.timing_points],
-            "build_seconds": self.build_seconds,
-            "cache_path": None if self.cache_path is None else str(self.cache_path),
-        }
+        """JSON-able description of the built track (no mesh built)."""
+        d = describe(self.spec, self.centerline)
+        d.update(spec_hash=self.spec_hash, sections=self.n_sections,
+                 triangles=self.n_triangles, build_seconds=self.build_seconds,
+                 cache_path=None if self.cache_path is None else str(self.cache_path))
+        return d
+
+
+def timing_points(spec: TrackSpec, line: CenterLine) -> list[tuple[str, float]]:
+    """Named timing points (spec's [[timing]] plus "C<n> in"/"C<n> out"), by station."""
+    tp = [(f"C{c.number} in", c.s_entry) for c in line.curves]
+    tp += [(f"C{c.number} out", c.s_exit) for c in line.curves]
+    tp += [(n, float(s)) for n, s in spec.timing]
+    return sorted(tp, key=lambda t: (t[1], t[0]))
+
+
+def describe(spec: TrackSpec, line: CenterLine | None = None) -> dict:
+    """JSON-able description of a spec from its profile line alone (nothing assembled)."""
+    from .assembly import section_stations
+
+    line = CenterLine(spec) if line is None else line
+    n_sec = len(section_stations(spec)[0])
+    rate, at = max_roll_rate(line)
+    z = line.elevation([spec.station0, spec.finish_station])
+    tp = timing_points(spec, line)
+    curves = []
+    for c in line.curves:
+        r, rs = curve_roll_rate(line, c)
+        curves.append({"number": c.number, "name": c.name, "direction": c.direction,
+                       "radius": c.radius, "s_entry": c.s_entry, "s_arc_start": c.s_arc_start,
+                       "s_arc_end": c.s_arc_end, "s_exit": c.s_exit,
+                       "clothoid_in": c.s_arc_start - c.s_entry,
+                       "clothoid_out": c.s_exit - c.s_arc_end,
+                       "turn_deg": math.degrees(c.turn), "design_speed": c.design_speed,
+                       "max_roll_rate": r, "max_roll_rate_station": rs})
+    return {
+        "name": spec.name, "spec_hash": spec_hash(spec), "length": spec.length,
+        "station0": spec.station0, "start_station": spec.start_station,
+        "finish_station": spec.finish_station, "drop": float(z[0] - z[1]),
+        "segments": len(spec.segments), "curves_count": len(line.curves),
+        "sections": n_sec, "triangles": (n_sec - 1) * 2 * (N_POINTS - 1),
+        "max_roll_rate": rate, "max_roll_rate_station": at,
+        "elevation_smoothing_error": line.elevation_error_at_table(),
+        "curves": curves, "timing_points": [[n, float(s)] for n, s in tp],
+    }
 
 
 def build_track(spec: TrackSpec, progress: bool = False) -> Track:
