@@ -61,7 +61,13 @@ class Run:
 
     @property
     def weight_normal(self) -> np.ndarray:
+        """Thesis eq. 5.1, m g cos(roll), N."""
         return tm.weight_normal(self.roll, self.mass)
+
+    @property
+    def weight_body_normal(self) -> np.ndarray:
+        """Weight along the body normal z', m g cos(pitch) cos(roll), N (includes the slope)."""
+        return tm.weight_normal(self.roll, self.mass) * np.cos(self.d["ypr"][:, 1])
 
 
 def load_run(path: str | Path, label: str | None = None) -> Run:
@@ -161,7 +167,8 @@ def summarize(run: Run, info: TrackInfo) -> dict[str, Any]:
     entry_speed = tm.at_stations(t, s, list(entries.values()), values=d["speed"])
     entry_speeds = {n: _f(v) for n, v in zip(entries, entry_speed, strict=True)}
     # Table 5.3 uses the curve entries; a timing point of the same name wins
-    speeds_for_table = {**entry_speeds, **{k: v for k, v in split_speeds.items() if v}}
+    speeds_for_table = {**entry_speeds,
+                        **{k: v for k, v in split_speeds.items() if v is not None}}
     times_for_table = dict(times)
     for n, st in entries.items():
         if n not in times_for_table:
@@ -197,6 +204,8 @@ def summarize(run: Run, info: TrackInfo) -> dict[str, Any]:
             "correlation": tm.correlation(d["lam_sum"], run.weight_normal),
             "mean_lambda_sum": float(d["lam_sum"].mean()),
             "mean_weight_normal": float(run.weight_normal.mean()),
+            "correlation_body_normal": tm.correlation(d["lam_sum"], run.weight_body_normal),
+            "mean_weight_body_normal": float(run.weight_body_normal.mean()),
             "mass": run.mass, "mass_source": run.mass_source, "g": G,
         },
         "computation": {
@@ -271,16 +280,19 @@ def _outline(ax, runs: list[Run], info: TrackInfo, three_d: bool = False) -> Non
 def _timing_marks(ax, run: Run, info: TrackInfo, three_d: bool = False) -> None:
     if not info.timing_points:
         return
-    pos = tm.at_stations(run.t, run["s"], [s for _, s in info.timing_points],
-                         values=run["pos"])
-    for (name, _), p in zip(info.timing_points, pos, strict=True):
+    groups: dict[float, list[str]] = {}
+    for name, st in info.timing_points:  # points at one station share one label
+        groups.setdefault(round(st, 3), []).append(name)
+    stations = list(groups)
+    pos = tm.at_stations(run.t, run["s"], stations, values=run["pos"])
+    for st, p in zip(stations, pos, strict=True):
         if not np.all(np.isfinite(p)):
             continue
         if three_d:
             ax.scatter([p[0]], [p[1]], [p[2]], color="k", s=8)
         else:
             ax.plot(p[0], p[1], "k|", ms=8)
-            ax.annotate(name, (p[0], p[1]), fontsize=7, xytext=(3, 3),
+            ax.annotate(" / ".join(groups[st]), (p[0], p[1]), fontsize=7, xytext=(3, 3),
                         textcoords="offset points")
 
 
@@ -409,7 +421,8 @@ def draw_lambda_weight(axes, runs, info) -> None:
     ax = axes[0]
     r = runs[0]
     ax.plot(r.t, r.d["lam_sum"], lw=1.0, label="Σ λ_k")
-    ax.plot(r.t, r.weight_normal, lw=1.0, label="m g cos(roll)")
+    ax.plot(r.t, r.weight_normal, lw=1.0, label="m g cos(roll) (eq. 5.1)")
+    ax.plot(r.t, r.weight_body_normal, lw=0.8, ls="--", label="m g cos(pitch) cos(roll)")
     c = tm.correlation(r.d["lam_sum"], r.weight_normal)
     ax.set_title("correlation " + ("n/a" if c is None else f"{c:.3f}"), fontsize=8)
     ax.set_xlabel("t [s]")
