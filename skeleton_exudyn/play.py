@@ -363,7 +363,8 @@ class PlayLoop:
         view = ViewState(t=st.t, pos=st.pos, quat=st.quat, vel=st.vel, s=float(session.diag.s),
                          g_load=g_load, m_alpha=moments[0], m_hs=moments[1],
                          splits=list(splits.passed), play_speed=pacer.speed, lag=pacer.lag,
-                         late=pacer.late, paused=pacer.paused, label=self.options.label,
+                         late=pacer.late, paused=pacer.paused,
+                         label=str(getattr(self.source, "name", self.options.label)),
                          message=message)
         t0 = time.perf_counter()
         self.renderer.draw(self.screen, view)
@@ -536,6 +537,9 @@ def cmd_play(args: Any) -> int:
         raise ValueError(f"--speed must be > 0, got {args.speed}")
     scene = load_scene(args.scene).with_overrides(backend=args.backend, duration=args.duration)
     kind = args.input
+    if kind not in ("script", "autopilot") and _headless() and args.duration is None:
+        raise SkeletonError("interactive input without a display needs --duration "
+                            "(or use --input script / autopilot)")
     if kind == "autopilot":
         scene = replace(scene, inputs=replace(scene.inputs, mode="autopilot"))
     track = load_scene_track(scene, progress=not args.json)
@@ -544,9 +548,6 @@ def cmd_play(args: Any) -> int:
         source = make_input(scene, track, stepper)
     else:
         kind, source = make_device(kind, scene)
-    if kind in ("controller", "keyboard") and _headless() and args.duration is None:
-        raise SkeletonError("interactive input without a display needs --duration "
-                            "(or use --input script / autopilot)")
     out = Path(args.out or scene.log or f"runs/{scene.name}_play.npz")
     meta = dict(run_meta(scene, track, stepper.backend), mode="play", input=kind,
                 play_speed=args.speed)

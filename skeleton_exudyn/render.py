@@ -25,6 +25,7 @@ WALL = np.array([170.0, 196.0, 228.0])
 LIP = np.array([120.0, 110.0, 100.0])
 STRIPE = np.array([60.0, 95.0, 190.0])
 TIMING = np.array([215.0, 40.0, 40.0])
+NEAR = 0.05  # m, near clipping plane of the camera
 LIGHT = np.array([0.35, 0.45, 0.82]) / np.linalg.norm([0.35, 0.45, 0.82])
 
 
@@ -126,25 +127,34 @@ class Renderer:
                 ) -> tuple[np.ndarray, np.ndarray]:
         """Screen pixels (..., 2) and depth along x' (...,) m of world points (..., 3)."""
         cam = (pts - eye) @ rot  # rows are R^T (p - eye): x' forward, y' left, z' up
-        depth = cam[..., 0]
-        safe = np.where(depth > 1e-6, depth, 1e-6)
-        px = 0.5 * self.size[0] - self.focal * cam[..., 1] / safe
-        py = 0.5 * self.size[1] - self.focal * cam[..., 2] / safe
-        return np.stack([px, py], axis=-1), depth
+        return self._screen(cam), cam[..., 0]
+
+    def _screen(self, cam: np.ndarray) -> np.ndarray:
+        depth = np.maximum(cam[..., 0], 1e-6)
+        px = 0.5 * self.size[0] - self.focal * cam[..., 1] / depth
+        py = 0.5 * self.size[1] - self.focal * cam[..., 2] / depth
+        return np.stack([px, py], axis=-1)
 
     def quads(self, view: ViewState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Visible quads, far to near: screen corners (n, 4, 2), colours (n, 3), depth (n,)."""
+        """Visible quads, far to near: screen corners (n, 4, 2), colours (n, 3), depth (n,).
+
+        Quads that reach behind the near plane are cut at it along the track direction, so
+        the ice runs down to the bottom of the picture.
+        """
         rot = rotation_matrices(np.asarray(view.quat, dtype=float)[None])[0]
         eye = head_position(view.pos, view.quat, self.eye_offset)
         rows = self.rows_ahead(view.s)
         if len(rows) < 2:
             return np.zeros((0, 4, 2)), np.zeros((0, 3)), np.zeros(0)
         pts = self.points[rows]                                  # (R, C, 3)
-        scr, depth = self.project(pts, eye, rot)
+        cam = (pts - eye) @ rot
+        back, front = cam[:-1].copy(), cam[1:]
+        cut = (back[..., 0] < NEAR) & (front[..., 0] > NEAR)
+        frac = (NEAR - back[..., 0][cut]) / (front[..., 0][cut] - back[..., 0][cut])
+        back[cut] += frac[:, None] * (front[cut] - back[cut])
+        cam_c = np.stack([back[:, :-1], back[:, 1:], front[:, 1:], front[:, :-1]], axis=2)
+        scr_c, dep_c = self._screen(cam_c), cam_c[..., 0]
         corners = np.stack([pts[:-1, :-1], pts[:-1, 1:], pts[1:, 1:], pts[1:, :-1]], axis=2)
-        scr_c = np.stack([scr[:-1, :-1], scr[:-1, 1:], scr[1:, 1:], scr[1:, :-1]], axis=2)
-        dep_c = np.stack([depth[:-1, :-1], depth[:-1, 1:], depth[1:, 1:], depth[1:, :-1]],
-                         axis=2)
         centre = corners.mean(axis=2)
         normal = np.cross(corners[..., 2, :] - corners[..., 0, :],
                           corners[..., 3, :] - corners[..., 1, :])
@@ -163,7 +173,7 @@ class Renderer:
         dist = dep_c.mean(axis=2)
         fog = np.clip(dist / self.view_distance, 0.0, 1.0)[..., None] ** 1.5 * 0.85
         colour = colour * (1 - fog) + SKY * fog
-        visible = dep_c.min(axis=2) > 0.05
+        visible = dep_c.min(axis=2) >= NEAR * (1 - 1e-9)
         w, h = self.size
         on_screen = ((scr_c[..., 0].max(axis=2) >= 0) & (scr_c[..., 0].min(axis=2) < w)
                      & (scr_c[..., 1].max(axis=2) >= 0) & (scr_c[..., 1].min(axis=2) < h))
@@ -177,7 +187,7 @@ class Renderer:
         """Paint the whole picture of ``view`` onto ``surface``."""
         surface.fill(tuple(int(c) for c in SKY))
         scr, col, _ = self.quads(view)
-        scr = np.clip(scr, -4 * self.size[0], 4 * self.size[0]).astype(int).tolist()
+        scr = np.clip(scr, -1e5, 1e5).astype(int).tolist()
         col = np.clip(col, 0, 255).astype(int).tolist()
         poly = pygame.draw.polygon
         for corners, colour in zip(scr, col, strict=True):

@@ -1,0 +1,81 @@
+"""``skeleton play`` / ``skeleton replay`` on a shipped track with the product backend."""
+
+from __future__ import annotations
+
+import json
+import os
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+
+import numpy as np
+import pygame
+import pytest
+
+from skeleton_exudyn.cli import main
+from skeleton_exudyn.runlog import read_runlog
+
+SCENE = """
+[scene]
+name = "steer_test"
+track = "straight_incline"
+duration = 1.0
+
+[start]
+station = 20.0
+speed = 11.0
+
+[solver]
+backend = "exudyn"
+dt = 0.01
+contact = "compliant"
+
+[inputs]
+mode = "script"
+m_alpha = [[0.0, 0.0], [0.4, 80.0], [0.8, -80.0]]
+m_hs = [[0.0, 0.0], [0.5, 6.0]]
+"""
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    path = tmp_path_factory.mktemp("scene") / "steer.toml"
+    path.write_text(SCENE)
+    return path
+
+
+def run_json(argv, capsys) -> dict:
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert out.count("\n") == 1
+    return json.loads(out)
+
+
+def test_played_script_writes_the_log_of_skeleton_run(scene, tmp_path, capsys):
+    run = run_json(["run", str(scene), "--out", str(tmp_path / "run.npz"), "--json"], capsys)
+    shot = tmp_path / "last.png"
+    played = run_json(["play", str(scene), "--input", "script", "--speed", "4", "--out",
+                       str(tmp_path / "play.npz"), "--screenshot", str(shot), "--json"], capsys)
+    a, b = read_runlog(tmp_path / "run.npz"), read_runlog(tmp_path / "play.npz")
+    assert len(a) == len(b) == 101
+    for name in a.arrays:
+        if name != "step_wall":
+            np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    for key in ("stop_reason", "finished", "sim_time", "steps", "max_speed", "final_s",
+                "splits"):
+        assert played[key] == run[key], key
+    assert b.meta["mode"] == "play" and b.meta["input"] == "script"
+    assert np.abs(b["m_alpha"]).max() == pytest.approx(80.0)
+    assert 0 <= played["late_frames"] <= played["frames"]
+    img = pygame.surfarray.array3d(pygame.image.load(str(shot)))
+    assert len({tuple(c) for c in img.reshape(-1, 3)[::13]}) > 50
+
+    replayed = run_json(["replay", str(tmp_path / "play.npz"), "--speed", "8", "--json"],
+                        capsys)
+    assert replayed["replay_time"] == pytest.approx(b["t"][-1])
+    assert replayed["frames"] >= 1 and not replayed["quit"]
+
+
+def test_interactive_input_without_a_display_needs_a_duration(scene, capsys):
+    assert main(["play", str(scene), "--input", "keyboard", "--json"]) == 2
+    out = json.loads(capsys.readouterr().out)
+    assert "--duration" in out["error"]
