@@ -339,27 +339,28 @@ def draw_lateral(axes, runs, info) -> None:
     ax.set_ylabel("lateral position u [m] (+ left)")
 
 
-def draw_speed(axes, runs, info) -> None:
-    ax = axes[0]
-    r = runs[0]
-    for i, c in enumerate("XYZ"):
-        ax.plot(r.t, r["vel"][:, i], lw=0.9, label=f"v_{c}")
-    ax.plot(r.t, r.d["speed"], "k", lw=1.3, label="|v|")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("velocity of S [m/s]")
-    ax.legend(fontsize=7, ncol=4)
+def _series(ax, x: np.ndarray, cols: np.ndarray, labels: Sequence[str], xlabel: str,
+            ylabel: str, total: np.ndarray | None = None, total_label: str = "",
+            ncol: int = 4) -> None:
+    """Columns of ``cols`` (n, k) against x, optionally a bold total, labelled axes."""
+    for y, lab in zip(np.asarray(cols).T, labels, strict=True):
+        ax.plot(x, y, lw=0.9, label=lab)
+    if total is not None:
+        ax.plot(x, total, "k", lw=1.2, label=total_label)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.legend(fontsize=7, ncol=ncol)
 
+
+def draw_speed(axes, runs, info) -> None:
+    r = runs[0]
+    _series(axes[0], r.t, r["vel"], ["v_X", "v_Y", "v_Z"], "t [s]", "velocity of S [m/s]",
+            r.d["speed"], "|v|")
 
 def draw_acceleration(axes, runs, info) -> None:
-    ax = axes[0]
     r = runs[0]
-    for i, c in enumerate("XYZ"):
-        ax.plot(r.t, r.d["acc"][:, i], lw=0.9, label=f"a_{c}")
-    ax.plot(r.t, r.d["acc_mag"], "k", lw=1.1, label="|a|")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("acceleration of S [m/s²]")
-    ax.legend(fontsize=7, ncol=4)
-
+    _series(axes[0], r.t, r.d["acc"], ["a_X", "a_Y", "a_Z"], "t [s]",
+            "acceleration of S [m/s²]", r.d["acc_mag"], "|a|")
 
 def draw_g_load(axes, runs, info) -> None:
     ax = axes[0]
@@ -397,68 +398,51 @@ def draw_steering(axes, runs, info) -> None:
 
 
 def draw_steer_angles(axes, runs, info) -> None:
-    ax = axes[0]
     r = runs[0]
-    for k in range(4):
-        ax.plot(r.t, np.degrees(r["delta"][:, k]), lw=0.9, label=CONTACT_LABELS[k])
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("steer angle δ_k [deg]")
-    ax.legend(fontsize=7, ncol=2)
-
+    _series(axes[0], r.t, np.degrees(r["delta"]), CONTACT_LABELS, "t [s]",
+            "steer angle δ_k [deg]", ncol=2)
 
 def draw_lambda(axes, runs, info) -> None:
-    ax = axes[0]
     r = runs[0]
-    for k in range(4):
-        ax.plot(r.t, r["lam"][:, k], lw=0.8, label=f"λ_{CONTACT_LABELS[k]}")
-    ax.plot(r.t, r.d["lam_sum"], "k", lw=1.2, label="Σ λ_k")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("normal force [N] (+ compression)")
-    ax.legend(fontsize=7, ncol=3)
-
+    _series(axes[0], r.t, r["lam"], [f"λ {k}" for k in CONTACT_LABELS], "t [s]",
+            "normal force [N] (+ compression)", r.d["lam_sum"], "Σ λ_k", ncol=3)
 
 def draw_lambda_weight(axes, runs, info) -> None:
-    ax = axes[0]
     r = runs[0]
-    ax.plot(r.t, r.d["lam_sum"], lw=1.0, label="Σ λ_k")
-    ax.plot(r.t, r.weight_normal, lw=1.0, label="m g cos(roll) (eq. 5.1)")
-    ax.plot(r.t, r.weight_body_normal, lw=0.8, ls="--", label="m g cos(pitch) cos(roll)")
+    weights = np.column_stack([r.weight_normal, r.weight_body_normal])
+    _series(axes[0], r.t, weights, ["m g cos(roll) (eq. 5.1)", "m g cos(pitch) cos(roll)"],
+            "t [s]", "force [N]", r.d["lam_sum"], "Σ λ_k", ncol=1)
     c = tm.correlation(r.d["lam_sum"], r.weight_normal)
-    ax.set_title("correlation " + ("n/a" if c is None else f"{c:.3f}"), fontsize=8)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("force [N]")
-    ax.legend(fontsize=7)
+    axes[0].set_title("correlation with eq. 5.1: " + ("n/a" if c is None else f"{c:.3f}"),
+                      fontsize=8)
+
+def _per_step(ax, y: np.ndarray, marked: np.ndarray, marked_label: str, ylabel: str,
+              label: str = "") -> None:
+    """A per-step series over the step number (1, 2, ...) with some steps marked in red."""
+    k = np.arange(1, len(y) + 1)
+    ax.plot(k, y, lw=0.7, color="tab:blue", label=label or None)
+    ax.plot(k[marked], y[marked], "r.", ms=3, label=marked_label)
+    ax.set_xlabel("time step")
+    ax.set_ylabel(ylabel)
 
 
 def draw_energy(axes, runs, info) -> None:
-    ax = axes[0]
-    r = runs[0]
-    de = tm.energy_change(r["energy"])
-    k = np.arange(1, len(de) + 1)
-    ax.plot(k, de, lw=0.8)
+    de = tm.energy_change(runs[0]["energy"])
     up = de > 0
-    ax.plot(k[up], de[up], "r.", ms=3, label=f"rises: {int(up.sum())}")
-    ax.set_xlabel("time step")
-    ax.set_ylabel("energy change per step [J]")
-    ax.legend(fontsize=7)
-
+    _per_step(axes[0], de, up, f"rises: {int(up.sum())}", "energy change per step [J]")
+    axes[0].legend(fontsize=7)
 
 def draw_step_time(axes, runs, info) -> None:
     ax = axes[0]
     r = runs[0]
     w = r["step_wall"][1:] * 1e3
-    k = np.arange(1, len(w) + 1)
-    slow = w > r.dt * 1e3
-    ax.plot(k, w, lw=0.6, color="tab:blue", label="computation time")
-    ax.plot(k[slow], w[slow], "r.", ms=3, label="longer than Δt")
+    _per_step(ax, w, w > r.dt * 1e3, "longer than Δt", "computation time [ms]",
+              "computation time")
     ax.axhline(r.dt * 1e3, color="k", lw=0.8, ls="--", label=f"Δt = {r.dt * 1e3:g} ms")
     count, share = tm.slow_steps(r["step_wall"], r.dt)
     pct = "n/a" if not math.isfinite(share) else f"{100 * share:.2f} %"
     ax.set_title(f"{count} of {len(w)} steps slower than Δt ({pct})", fontsize=8)
-    ax.set_xlabel("time step")
-    ax.set_ylabel("computation time [ms]")
     ax.legend(fontsize=7)
-
 
 def draw_iterations(axes, runs, info) -> None:
     ax = axes[0]
