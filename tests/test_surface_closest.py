@@ -69,7 +69,7 @@ def test_closest_is_the_foot_of_the_normal(name, request):
     assert not np.any(c.beyond)
     # first-order optimality: x - point is along the normal, and dist is its signed length
     r = x - c.point
-    assert np.max(np.linalg.norm(np.cross(r, c.normal), axis=1)) < 1e-9
+    assert np.max(np.linalg.norm(np.cross(r, c.normal), axis=1)) < 3e-9  # Newton tol 1e-9 m
     np.testing.assert_allclose(c.dist, np.einsum("ij,ij->i", r, c.normal), atol=1e-15)
     # the foot we built the point from is the answer (points within a few cm of the ice)
     np.testing.assert_allclose(c.dist, h, atol=1e-9)

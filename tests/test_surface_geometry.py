@@ -64,7 +64,19 @@ def test_nodes_interpolated(incline):
     np.testing.assert_allclose(e.point, g.points.reshape(-1, 3), atol=1e-13)
 
 
-def test_standard_section_within_half_a_millimetre(incline):
+def _track_builder_section_grid():
+    from track_builder import sections
+
+    return swept_grid(np.arange(41) * 0.25, sections.W, sections.standard_section(),
+                      straight_path(SLOPE))
+
+
+@pytest.mark.parametrize("layout", ["bench", "track_builder"])
+def test_standard_section_within_a_fifth_of_a_millimetre(incline, layout):
+    # the brief asks ~0.5 mm; plain central differences give 0.51 mm on the track builder's
+    # layout (10 floor, 12 fillet, 18 wall points per side), the weighted stencils 0.13 mm
+    if layout == "track_builder":
+        incline = Surface(_track_builder_section_grid())
     rng = np.random.default_rng(0)
     n = 40000
     s = rng.uniform(incline.s_min, incline.s_max, n)
@@ -76,8 +88,8 @@ def test_standard_section_within_half_a_millimetre(incline):
     e = incline.evaluate(s, w)
     y, z = _section_coords(e.point, SLOPE)
     err = standard_profile_distance(y, z)
-    assert err.max() < 0.5e-3
-    assert np.sqrt(np.mean(err**2)) < 0.1e-3
+    assert err.max() < 0.2e-3
+    assert np.sqrt(np.mean(err**2)) < 0.03e-3
     # lateral coordinate: on a straight u = w
     np.testing.assert_allclose(e.u, w, atol=1e-12)
 
