@@ -199,7 +199,11 @@ def summarize(run: Run, info: TrackInfo) -> dict[str, Any]:
         "splits": {n: _f(times[n]) for n in names},
         "split_speeds": split_speeds,
         "curve_entry_speeds": entry_speeds,
-        "table_5_3": tm.table_5_3(times_for_table, speeds_for_table),
+        "table_5_3": {**tm.table_5_3(times_for_table, speeds_for_table),
+                      "note": "curve entries are the timing points 'C1 in' and 'C4 in' (start "
+                              "of each entry clothoid); the thesis counted cross-sections "
+                              "500 and 2800; percentages are 100 (run - reference) / "
+                              "reference"},
         "lambda_weight": {
             "correlation": tm.correlation(d["lam_sum"], run.weight_normal),
             "mean_lambda_sum": float(d["lam_sum"].mean()),
@@ -229,8 +233,9 @@ def compare_summary(a: Run, b: Run, info: TrackInfo) -> dict[str, Any]:
     st, dtime = tm.delta_time(a.t, a["s"], b.t, b["s"])
     ta = tm.crossings(a.log, info.timing_points)
     tb = tm.crossings(b.log, info.timing_points)
+    track_a, track_b = (r.log.meta.get("track_hash") or r.log.meta.get("track") for r in (a, b))
     return {
-        "a": a.label, "b": b.label,
+        "a": a.label, "b": b.label, "same_track": track_a == track_b,
         "common_stations": [float(st[0]), float(st[-1])] if len(st) else None,
         "delta_time_final": _f(dtime[-1]) if len(st) else None,
         "delta_time_max_loss": _f(dtime.max()) if len(st) else None,

@@ -167,4 +167,4 @@ def test_two_runs_add_the_comparison_pages(tmp_path):
     assert c["delta_time_max_gain"] == pytest.approx(0.0, abs=1e-12)  # B is never ahead
     want = _crossing(lb["t"], lb["s"], 60.0) - _crossing(la["t"], la["s"], 60.0)
     assert c["split_differences"]["C1 in"] == pytest.approx(want, abs=1e-12)
-    assert len(summary["runs"]) == 2
+    assert len(summary["runs"]) == 2 and c["same_track"] is True
