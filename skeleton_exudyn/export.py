@@ -179,6 +179,9 @@ def export(log_path: str | Path, *, csv_path: str | Path | None = None,
     """
     if not (csv_path or parquet_path or glb_path):
         raise ValueError("nothing to export: give --csv, --parquet and/or --glb")
+    for p in (csv_path, parquet_path, glb_path):
+        if p and Path(p).is_dir():
+            raise ValueError(f"{p}: is a folder, expected a file path")
     log = read_runlog(log_path)
     if parquet_path:
         _pyarrow()

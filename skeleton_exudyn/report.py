@@ -99,7 +99,8 @@ class TrackInfo:
         return {f"C{n} in": s0 for n, s0, _ in self.curves}
 
 
-def track_info(log: RunLog, track: Any = None, load: bool = True) -> TrackInfo:
+def track_info(log: RunLog, track: Any = None, load: bool = True,
+               progress: bool = False) -> TrackInfo:
     """The track of a log: ``track`` if given, else ``load_track(meta["track"])`` if ``load``.
 
     Timing points come from the track, else from the log's meta; curves from ``track.curves``,
@@ -111,7 +112,7 @@ def track_info(log: RunLog, track: Any = None, load: bool = True) -> TrackInfo:
         try:
             from track_builder.track import load_track
 
-            track = load_track(name, progress=False)
+            track = load_track(name, progress=progress)
         except Exception as e:  # any failure only means: no outline
             note = (f"track {name!r} could not be loaded ({type(e).__name__}: {e}); "
                     "figures drawn without the track outline")
@@ -611,9 +612,11 @@ def build_report(logs: Sequence[str | Path], out: str | Path | None = None, *,
     labels = [Path(p).stem for p in logs]
     if len(logs) == 2 and labels[0] == labels[1]:
         labels = [f"A {labels[0]}", f"B {labels[1]}"]
-    runs = [load_run(p, lab) for p, lab in zip(logs, labels, strict=True)]
-    info = track_info(runs[0].log, track, load=load_track)
     out = Path(out) if out else Path(logs[0]).with_name(Path(logs[0]).stem + "_report")
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out}: exists and is not a folder")
+    runs = [load_run(p, lab) for p, lab in zip(logs, labels, strict=True)]
+    info = track_info(runs[0].log, track, load=load_track, progress=progress)
 
     summary: dict[str, Any] = {"runs": [summarize(r, info) for r in runs], "comparison": None}
     if len(runs) == 2:

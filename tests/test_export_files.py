@@ -119,6 +119,8 @@ def test_bad_logs_are_refused_naming_the_file_and_nothing_is_written(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["broken.npz"]
     with pytest.raises(ValueError, match="nothing to export"):
         export(bad)
+    with pytest.raises(ValueError, match="is a folder"):
+        export(bad, csv_path=tmp_path)
 
 
 def test_cli_export_json(log_path, tmp_path, capsys):

@@ -131,6 +131,14 @@ def test_corrupt_or_foreign_files_are_refused_and_nothing_is_written(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".report")) == []
 
 
+def test_an_output_path_that_is_a_file_is_refused_before_reading(tmp_path):
+    log = make_descent(tmp_path / "run.npz", n=10)
+    (tmp_path / "taken").write_text("x")
+    with pytest.raises(ValueError, match="taken: exists and is not a folder"):
+        build_report([log], tmp_path / "taken")
+    assert (tmp_path / "taken").read_text() == "x"
+
+
 def test_cli_refuses_a_corrupt_file_with_one_json_error(tmp_path, capsys):
     bad = _corrupt_files(tmp_path)[0]
     assert main(["report", str(bad), "--out", str(tmp_path / "o"), "--json"]) == 2
