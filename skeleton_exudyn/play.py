@@ -5,7 +5,9 @@ scene's ``dt``, pictures at ``fps``, and between two pictures as many physics st
 wall clock asks for at the chosen play speed (1 = real time, 0.25 = the thesis's slowed
 runs). When the steps cannot keep up the picture says "behind by X ms" in red and the run
 log's result counts the late frames and the largest lag; after ``resync_after`` seconds of
-lag the clock is re-anchored (counted as a resync) instead of letting the run drift.
+lag the clock is re-anchored (counted as a resync) instead of letting the run drift. The
+first frame that takes physics steps (compilation, caches) anchors the clock and is not
+counted.
 
 Keys: P / space pause, R restart from the start, + / - play speed, Esc / Q quit (the log is
 closed with stop_reason "interrupted"). Replay adds Left / Right to seek -/+ 5 s.
@@ -132,6 +134,12 @@ class Pacer:
         self.paused = False
         self.start(sim_t)
 
+    def reset_counters(self) -> None:
+        """Start counting frames and lag afresh (a new attempt)."""
+        self.frames = self.late_frames = self.resyncs = 0
+        self.max_lag = self.lag = 0.0
+        self.lags = []
+
     def stats(self) -> dict[str, Any]:
         """Pacing numbers for the run log's result."""
         return {"frames": self.frames, "late_frames": self.late_frames,
@@ -240,18 +248,19 @@ class _LiveGLoad:
 
 
 class _Splits:
-    """Timing points as the sled passes them, interpolated within the step."""
+    """Timing points as the sled passes them, interpolated within the step (telemetry's
+    crossing rule: a point behind the start is never shown)."""
 
     def __init__(self, timing: Sequence[tuple[str, float]]) -> None:
-        self.timing = [(str(n), float(s)) for n, s in timing]
+        self.pending = sorted(((str(n), float(s)) for n, s in timing), key=lambda p: p[1])
         self.passed: list[tuple[str, float]] = []
 
     def update(self, t0: float, s0: float, t1: float, s1: float) -> None:
-        for name, st in self.timing[len(self.passed):]:
-            if s1 < st:
-                break
+        while self.pending and self.pending[0][1] <= s1:
+            name, st = self.pending.pop(0)
             t = at_stations(np.array([t0, t1]), np.array([s0, s1]), [st])[0]
-            self.passed.append((name, float(t if np.isfinite(t) else t1)))
+            if np.isfinite(t):
+                self.passed.append((name, float(t)))
 
 
 class PlayLoop:
@@ -290,6 +299,7 @@ class PlayLoop:
         wall_start = self.clock()
         frame_period = 1.0 / opts.fps
         quit_ = False
+        warming = True
         try:
             while True:
                 frame_start = self.clock()
@@ -300,6 +310,8 @@ class PlayLoop:
                     break
                 if keys.restart:
                     self._close(session, pacer, "restarted", "restarted by the user")
+                    pacer.reset_counters()
+                    self.frame_times = FrameTimes()
                     attempt += 1
                     if self.source is not None and hasattr(self.source, "reset"):
                         self.source.reset()
@@ -316,7 +328,8 @@ class PlayLoop:
                 if keys.speed:
                     pacer.set_speed(next_speed(pacer.speed, keys.speed), session.t)
                 if session.stop_reason is None:
-                    for _ in range(pacer.steps_due(session.t)):
+                    due = pacer.steps_due(session.t)
+                    for _ in range(due):
                         t0, s0 = session.t, float(session.diag.s)
                         if self.source is not None:
                             last_moments = self.source(session.t, session.state, session.diag)
@@ -327,7 +340,12 @@ class PlayLoop:
                         gload.add(session.t, session.state.vel, session.state.quat)
                         if ended is not None:
                             break
-                    pacer.frame_done(session.t)
+                    if warming and due:
+                        # the first steps compile and fill caches: anchor the clock after them
+                        warming = False
+                        pacer.start(session.t)
+                    else:
+                        pacer.frame_done(session.t)
                 ended = session.stop_reason is not None
                 message = _end_message(session) if ended else ""
                 self._draw(session, pacer, splits, gload.value, last_moments, message)

@@ -274,3 +274,29 @@ def test_restart_starts_a_new_log_and_speed_keys_change_the_play_speed(tmp_path,
     # 21-29 at 0.5x (floor(9 * 2.5) = 22)
     assert second.result["play_speed"] == 0.5
     assert second.result["sim_time"] == pytest.approx((5 + 8 + 22) * 0.01)
+
+
+class RecordingRenderer(Renderer):
+    """Keeps the last view it drew."""
+
+    def draw(self, surface, view):
+        self.last_view = view
+        super().draw(surface, view)
+
+
+def test_splits_shown_live_match_the_logged_crossings(tmp_path, screen):
+    timing = (("behind", 5.0),) + TIMING
+    rec = RecordingRenderer.from_grid(SIZE, make_grid(), timing=timing, view_distance=30.0)
+    new = lambda attempt: RunSession(  # noqa: E731
+        SlidingPoint(start=30.0, speed=20.0), script(),
+        RunLogWriter(tmp_path / "s.npz", META), 60.0, FINISH, 1.0, timing)
+    clock = FakeClock()
+    loop = PlayLoop(new, rec, screen, script(), timing=timing,
+                    options=LoopOptions(speed=8.0, fps=20.0, size=SIZE),
+                    events=Scheduled({}), clock=clock, sleep=clock.sleep)
+    result = loop.run()
+    shown = dict(rec.last_view.splits)
+    assert "behind" not in shown and "behind" not in result["splits"]
+    assert list(shown) == list(result["splits"]) == ["T1", "T2", "T3"]
+    for name, t in shown.items():
+        assert t == pytest.approx(result["splits"][name], abs=1e-12)
