@@ -1,9 +1,17 @@
 """``skeleton report``: chapter 5's figures and a summary from one run log, or two to compare.
 
 Everything comes from the log alone (no re-simulation). The track named in the log's meta is
-loaded only to draw its outline and to know its timing points and curves; when it cannot be
-loaded the figures are drawn without the outline, the timing points come from the log's meta,
-and the summary says so.
+loaded only to draw its outline and to know its curves; the timing points are those the run
+recorded in its meta (the track's when the log has none). When the track cannot be loaded the
+figures are drawn without the outline, curves are taken from timing points named
+"C<n> in" / "C<n> out", and the summary says so (``track_note``).
+
+Summary (``summary.json``, SI units): ``runs`` (one entry per log: stop reason or
+``cut_short``, speeds, G-load, angles, ``splits`` and ``split_speeds`` per timing point,
+``curve_entry_speeds``, ``table_5_3`` against the thesis, ``lambda_weight`` with the
+correlation of the normal-force sum with m g cos(roll), ``computation`` with the share of
+steps slower than dt, ``energy``, ``contacts``), ``comparison`` (two logs: delta time over
+station, split differences B - A) and the ``figures`` written.
 
 Output folder (default ``<log stem>_report`` beside the log): one PNG per figure, an
 ``overview.png`` page and ``summary.json``. With two logs the per-run figures are prefixed
@@ -103,8 +111,8 @@ def track_info(log: RunLog, track: Any = None, load: bool = True,
                progress: bool = False) -> TrackInfo:
     """The track of a log: ``track`` if given, else ``load_track(meta["track"])`` if ``load``.
 
-    Timing points come from the track, else from the log's meta; curves from ``track.curves``,
-    else from timing points named "C<n> in" / "C<n> out".
+    Timing points come from the log's meta (those the run used), else from the track; curves
+    from ``track.curves``, else from timing points named "C<n> in" / "C<n> out".
     """
     note = ""
     name = log.meta.get("track") or log.meta.get("track_name")
@@ -126,10 +134,13 @@ def track_info(log: RunLog, track: Any = None, load: bool = True,
         if want and have and want != have:
             note = (f"track {name!r} has changed since the run (hash {have[:12]} vs "
                     f"{want[:12]} in the log); outline drawn from the current spec")
-    if track is not None and getattr(track, "timing_points", None):
+    # the timing points the run used (in its meta) win over the track's current ones
+    if log.meta.get("timing_points"):
+        tps = [(str(n), float(s)) for n, s in log.meta["timing_points"]]
+    elif track is not None and getattr(track, "timing_points", None):
         tps = [(str(n), float(s)) for n, s in track.timing_points]
     else:
-        tps = [(str(n), float(s)) for n, s in (log.meta.get("timing_points") or [])]
+        tps = []
     curves: list[tuple[int, float, float]] = []
     if track is not None and getattr(track, "curves", None):
         curves = [(int(c.number), float(c.s_entry), float(c.s_exit)) for c in track.curves]
