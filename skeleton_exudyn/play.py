@@ -42,6 +42,8 @@ from .telemetry import at_stations, crossings, g_load_normal  # noqa: E402
 
 SPEEDS = (0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
 SEEK = 5.0  # s of replay time per Left/Right key
+CONTROLS = ("steer: Left/Right = joystick 1 (M_alpha), A/D = joystick 2 (M_HS); "
+            "P/space pause, R restart, +/- play speed, Esc/Q quit")
 
 
 def next_speed(speed: float, steps: int) -> float:
@@ -584,6 +586,9 @@ def cmd_play(args: Any) -> int:
     renderer = renderer_for(track, options.size, scene.params.m_alpha_max,
                             scene.params.m_hs_max)
     loop = PlayLoop(new_session, renderer, screen, source, timing=timing, options=options)
+    if not args.json:
+        print(f"skeleton play: {scene.name} with {kind} input at {args.speed:g}x; log {out}\n"
+              f"  {CONTROLS}", file=sys.stderr)
     try:
         result = loop.run()
     finally:

@@ -79,3 +79,12 @@ def test_interactive_input_without_a_display_needs_a_duration(scene, capsys):
     assert main(["play", str(scene), "--input", "keyboard", "--json"]) == 2
     out = json.loads(capsys.readouterr().out)
     assert "--duration" in out["error"]
+
+
+def test_autopilot_plays_headless_within_the_input_limits(scene, tmp_path, capsys):
+    played = run_json(["play", str(scene), "--input", "autopilot", "--duration", "0.3",
+                       "--speed", "4", "--out", str(tmp_path / "ap.npz"), "--json"], capsys)
+    assert played["stop_reason"] == "time_limit" and played["input"] == "autopilot"
+    log = read_runlog(tmp_path / "ap.npz")
+    assert log.meta["inputs"]["mode"] == "autopilot" and len(log) == 31
+    assert np.all(np.abs(log["m_alpha"]) <= 100.0) and np.all(np.abs(log["m_hs"]) <= 10.0)
