@@ -29,6 +29,7 @@ from .stepping import SledState, StepDiagnostics
 
 OUT_S, OUT_U, OUT_DIST = 12, 14, 15  # fields of the surface query record
 MAX_CM_DISTANCE = 1.0  # m: centre of mass farther than this from the surface = left the track
+MIN_UPRIGHT = 0.5  # cos of the largest angle between body z' and the surface normal (60 deg)
 
 
 @contextlib.contextmanager
@@ -97,6 +98,7 @@ class ExudynStepper:
         self._cq = np.zeros((4, 8))
         self._gg = np.zeros((3, 4))
         self._t = 0.0
+        self._retries = 0
         self._built = False
 
     # -- model ---------------------------------------------------------------
@@ -130,7 +132,8 @@ class ExudynStepper:
         self._uf_force_jac = self._force_jac_uf
         self.o_force = mbs.AddObject(ObjectGenericODE2(
             nodeNumbers=[n_rb, n_al], massMatrix=mass, forceUserFunction=self._uf_force,
-            jacobianUserFunction=self._uf_force_jac))
+            jacobianUserFunction=(0 if self.solver.extra.get("numerical_jacobian")
+                                  else self._uf_force_jac)))
         self.o_con = None
         if self.bilateral:
             m0 = mbs.AddMarker(MarkerNodeCoordinates(nodeNumber=n_rb))
@@ -158,11 +161,11 @@ class ExudynStepper:
         ti.newton.relativeTolerance = float(self.solver.newton_tol)
         ti.newton.maxIterations = int(self.solver.max_iterations)
         ti.newton.useModifiedNewton = bool(self.solver.extra.get("modified_newton", True))
-        s.solutionSettings.writeSolutionToFile = False
-        s.solutionSettings.sensorsWritePeriod = 1e30
-        s.displayComputationTime = False
-        s.displayStatistics = False
-        s.linearSolverType = exu.LinearSolverType.EXUdense
+        # Exudyn writes no files: no solution, sensor or restart file
+        s.solution.file.write = False
+        s.solution.sensors.active = False
+        s.solution.restart.write = False
+        s.linearSolver.solverType = exu.LinearSolverType.EXUdense
         self.exu = exu
         self.solver_obj = exu.MainSolverImplicitSecondOrder()
         self._built = True
@@ -233,6 +236,7 @@ class ExudynStepper:
         cm = m.cm_query(q)
         beyond = sc[:, S_BEYOND] > 0.5
         extra = {"tension": float(np.count_nonzero(lam < 0.0)),
+                 "step_retry": float(self._retries),
                  "query_failures": float(np.count_nonzero(sc[:, S_ITER] < 0.0)),
                  "cm_gap": float(cm[OUT_DIST])}
         diag = StepDiagnostics(lam=lam, delta=sc[:, S_DELTA].copy(), iterations=int(iterations),
@@ -250,6 +254,14 @@ class ExudynStepper:
         if beyond.any():
             k = int(np.argmax(beyond)) + 1
             raise LeftTrack(f"contact {k} beyond the wall top", self._t, diag.s)
+        e0, e1, e2, e3 = q[3], q[4], q[5], q[6]
+        # body z' (third column of R) against the surface normal under the centre of mass
+        tilt = (2.0 * (e1 * e3 + e0 * e2) * cm[3] + 2.0 * (e2 * e3 - e0 * e1) * cm[4]
+                + (e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3) * cm[5])
+        if tilt < MIN_UPRIGHT:
+            deg = math.degrees(math.acos(max(-1.0, tilt)))
+            raise LeftTrack(f"sled overturned (body z' {deg:.0f} deg from the surface normal)",
+                            self._t, diag.s)
         if not abs(cm[OUT_DIST]) <= MAX_CM_DISTANCE:
             raise LeftTrack(f"centre of mass {cm[OUT_DIST]:.2f} m from the surface", self._t,
                             diag.s)
@@ -319,13 +331,24 @@ class ExudynStepper:
         it.startTime = self._t
         it.endTime = self._t + self.dt
         t0 = time.perf_counter()
-        try:
-            with _quiet_stdio():
-                ok = sol.SolveSteps(self.mbs, self.settings)
-        except Exception as exc:
-            raise SolverFailure(f"Exudyn raised: {exc}", self._t, self._last_s()) from exc
+        state0 = self.mbs.systemData.GetSystemState()
+        self._retries = 0
+        ok = self._solve()
+        if not ok:
+            # an impact Newton cannot take in one step (the contact set cycles between two
+            # iterates): redo the step from its start in 8, then 32 sub-steps
+            for sub in (8, 32):
+                self.mbs.systemData.SetSystemState(state0)
+                it.maxStepSize = it.minStepSize = self.dt / sub
+                it.startTime = self._t
+                it.endTime = self._t + self.dt
+                ok = self._solve()
+                self._retries += 1
+                if ok:
+                    break
+            it.maxStepSize = it.minStepSize = self.dt
         wall = time.perf_counter() - t0
-        if ok is False:
+        if not ok:
             raise SolverFailure(f"Newton did not converge: {sol.GetErrorString()}", self._t,
                                 self._last_s())
         self._t += self.dt
@@ -338,6 +361,15 @@ class ExudynStepper:
             self._lam_fric[:] = self._lam
         iters = int(it.newtonStepsCount - n0)
         return self._state(q, qd), self._diagnostics(q, qd, iters, wall)
+
+    def _solve(self) -> bool:
+        try:
+            with _quiet_stdio():
+                return self.solver_obj.SolveSteps(self.mbs, self.settings) is not False
+        except Exception as exc:  # noqa: BLE001 - Exudyn raises plain RuntimeError
+            if "onvergence" in str(exc) or "Newton" in str(exc):
+                return False
+            raise SolverFailure(f"Exudyn raised: {exc}", self._t, self._last_s()) from exc
 
     def _last_s(self) -> float:
         return float(self.model._cm_warm[0])

@@ -22,13 +22,14 @@ FILLET = 0.125     # m, fillet radius
 WALL = 0.8         # m, straight wall height above the fillet
 
 
-def _profile_w(n_floor: int = 40, n_fillet: int = 14, n_wall: int = 6) -> np.ndarray:
+def _profile_w(wall: float = WALL, n_floor: int = 40, n_fillet: int = 14,
+               n_wall: int = 6) -> np.ndarray:
     """Cross-section parameter w (arc length from the centre, + left), dense at the fillets."""
     arc = 0.5 * np.pi * FILLET
     floor = np.linspace(0.0, FLOOR_HALF, n_floor // 2 + 1)
     fillet = FLOOR_HALF + np.linspace(0.0, arc, n_fillet + 1)[1:]
-    wall = FLOOR_HALF + arc + np.linspace(0.0, WALL, n_wall + 1)[1:]
-    half = np.concatenate([floor, fillet, wall])
+    straight = FLOOR_HALF + arc + np.linspace(0.0, wall, n_wall + 1)[1:]
+    half = np.concatenate([floor, fillet, straight])
     return np.concatenate([-half[:0:-1], half])
 
 
@@ -48,11 +49,13 @@ def _profile(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return sg * lat, up
 
 
-def trough_grid(slope: float = 0.1, length: float = 700.0, ds: float = 0.5) -> SectionGrid:
-    """Straight channel falling ``slope`` (rise/run) along +X, sections every ``ds`` m."""
+def trough_grid(slope: float = 0.1, length: float = 700.0, ds: float = 0.5,
+                wall: float = WALL) -> SectionGrid:
+    """Straight channel falling ``slope`` (rise/run) along +X, sections every ``ds`` m;
+    ``wall`` m of straight wall above each fillet."""
     th = np.arctan(slope)
     s = np.arange(0.0, length + 0.5 * ds, ds)
-    w = _profile_w()
+    w = _profile_w(wall)
     lat, up = _profile(w)
     t = np.array([np.cos(th), 0.0, -np.sin(th)])
     n0 = np.array([np.sin(th), 0.0, np.cos(th)])
@@ -65,11 +68,11 @@ def trough_grid(slope: float = 0.1, length: float = 700.0, ds: float = 0.5) -> S
 _CACHE: dict = {}
 
 
-def trough_surface(slope: float = 0.1) -> Surface:
-    """Cached Surface of ``trough_grid(slope)``."""
-    if slope not in _CACHE:
-        _CACHE[slope] = Surface(trough_grid(slope))
-    return _CACHE[slope]
+def trough_surface(slope: float = 0.1, wall: float = WALL) -> Surface:
+    """Cached Surface of ``trough_grid(slope, wall=wall)``."""
+    if (slope, wall) not in _CACHE:
+        _CACHE[slope, wall] = Surface(trough_grid(slope, wall=wall))
+    return _CACHE[slope, wall]
 
 
 def random_state(rng: np.random.Generator, surface: Surface, model: SledModel,
