@@ -88,9 +88,20 @@ def test_without_the_track_the_report_says_so_and_still_draws(tmp_path):
     assert r["track_outline"] is False
     assert "no_such_track_here" in r["track_note"] and "without the track outline" in \
         r["track_note"]
-    # timing points then come from the log's meta
+    # timing points then come from the log's meta, curves from their names
     assert r["splits"]["C1 in"] is not None
+    assert list(r["curve_entry_speeds"]) == ["C1 in"]
     assert all((tmp_path / "out" / f).stat().st_size > 0 for f in summary["figures"])
+
+
+def test_a_changed_track_is_noted(tmp_path):
+    from skeleton_exudyn.report import track_info
+
+    log = read_runlog(make_descent(tmp_path / "run.npz", n=10))
+    log.meta["track_hash"] = "a" * 64
+    info = track_info(log, synthetic_track())
+    assert info.has_outline and "has changed since the run" in info.note
+    assert info.curves == [(1, 60.0, pytest.approx(60.0 + 15.0 * np.pi))]
 
 
 @pytest.mark.parametrize("rows", [1, 2, 40])
