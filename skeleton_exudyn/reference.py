@@ -19,6 +19,9 @@ Newton iteration matrix: the one of step 5 of 3.5.1 plus the force Jacobians thr
 Newmark expansions, ``(1 - alpha_f)(-f_x beta dt^2 - f_x_dot gamma dt)`` in the upper left
 block (without them a compliant contact of 2.8e5 N/m makes the iteration diverge at
 dt = 0.01). Geometric stiffness of the constraint forces is left out (quasi-Newton).
+When a correction does not decrease the scaled residual (a runner end touching down or
+lifting off between two iterates makes plain Newton cycle), the correction is halved, down
+to 1/16, before a new one is computed; every residual evaluation counts as an iteration.
 
 Accuracy: the algorithmic accelerations of generalized-alpha lag the true ones,
 ``x_ddot_{n+1} ~ x_ddot(t_{n+1} + (alpha_m - alpha_f) dt)`` (one whole step at rho_inf = 0).
@@ -39,11 +42,13 @@ sled slides along the ice), so the test is
 above the rounding floor of the sum whatever the force scale (1 N or 10 kN).
 The sled's terms carry evaluation noise well above that (closest points on the spline
 surface: normals to about 1e-12, so the finite-difference convective term of the gaps to
-about 1e-8 m/s^2; compliant normal forces k_n * gap to about 1e-8 N): an iteration that has
-stopped improving (residual above half its best so far, after two corrections at least) with
-a scaled residual at or below ``floor_tol`` (1e-8) is accepted "at the noise floor" and
-reported as such (``StepReport.at_floor``); anything else is iterated up to k_max and then
-raises :class:`SolverFailure`.
+1e-8 .. 3e-7 m/s^2, more at 2 km elevation than near the origin; compliant normal forces
+k_n * gap to about 1e-8 N), which puts the reachable scaled residual at 1e-11 .. 7e-8. An
+iteration that has stopped improving (residual above half its best so far, after two
+corrections at least) with a scaled residual at or below ``floor_tol`` (1e-6: 1e-5 m/s^2 in
+the constraint rows, a few mN in the force rows of the sled) is accepted "at the noise
+floor" and reported as such (``StepReport.at_floor``); anything else is iterated up to k_max
+and then raises :class:`SolverFailure`.
 """
 
 from __future__ import annotations
@@ -73,7 +78,8 @@ from .stepping import SledState, StepDiagnostics
 
 TOLERANCE = 1e-12
 MAX_ITERATIONS = 20
-FLOOR_TOLERANCE = 1e-8
+FLOOR_TOLERANCE = 1e-6
+MIN_DAMPING = 1.0 / 16.0  # smallest fraction of a Newton correction tried
 WEIGHTINGS = ("thesis", "consistent")
 
 
@@ -283,7 +289,9 @@ class GeneralizedAlpha:
         x_pred = self.x + h * self.xd + h * h * (0.5 - p.beta) * self.xdd
         xd_pred = self.xd + h * (1.0 - p.gamma) * self.xdd
         a = np.zeros((n + self.m, n + self.m))
-        res = np.inf
+        res, theta = np.inf, 1.0
+        base: tuple[np.ndarray, np.ndarray, float] | None = None
+        d = np.zeros(n + self.m)
         self.residuals = []
         for k in range(self.max_iterations + 1):
             # step 3: Newmark expansions 3.17/3.18, then the constraint corrections
@@ -313,12 +321,19 @@ class GeneralizedAlpha:
                 return StepReport(k, float(res), nproj, at_floor), ev
             if k == self.max_iterations:
                 break
+            if base is not None and res > base[2] and theta > MIN_DAMPING:
+                # no decrease (a contact switching on or off between iterates): halve the
+                # last correction instead of cycling between two states
+                theta *= 0.5
+                xdd, lam = base[0] + theta * d[:n], base[1] + theta * d[n:]
+                continue
             # step 5: correction with the iteration matrix
             a[:n, :n] = one_m * mw - one_f * (p.beta * h * h * ev.force_x
                                               + p.gamma * h * ev.force_xd)
             a[:n, n:] = one_f * b
             a[n:, :n] = one_m * cw
             d = _solve(a, -np.concatenate([r_x, r_c]), t1)
+            base, theta = (xdd, lam, res), 1.0
             xdd = xdd + d[:n]
             lam = lam + d[n:]
         raise SolverFailure(f"Newton did not converge in {self.max_iterations} iterations "
@@ -436,8 +451,9 @@ class ReferenceStepper:
     start : StartSpec.  solver : SolverSpec (dt, rho_inf, contact, surface, contact law).
     mesh : triangle mesh for the centroid mode.  finish_station : m (the run loop stops).
     The thesis's tolerance 1e-12 and k_max = 20 are used; ``solver.extra`` may set
-    ``reference_tol``, ``reference_max_iterations`` and ``reference_weighting``
-    ("thesis" or "consistent", see :class:`GeneralizedAlpha`).
+    ``reference_tol``, ``reference_max_iterations``, ``reference_floor_tol``,
+    ``reference_position_tol`` and ``reference_weighting`` ("thesis" or "consistent", see
+    :class:`GeneralizedAlpha`).
     """
 
     backend = "reference"
@@ -461,7 +477,8 @@ class ReferenceStepper:
             self.dae, self.dt, solver.rho_inf, tol=float(extra.get("reference_tol", TOLERANCE)),
             max_iterations=int(extra.get("reference_max_iterations", MAX_ITERATIONS)),
             position_tol=float(extra.get("reference_position_tol", 1e-12)),
-            weighting=str(extra.get("reference_weighting", "thesis")))
+            weighting=str(extra.get("reference_weighting", "thesis")),
+            floor_tol=float(extra.get("reference_floor_tol", FLOOR_TOLERANCE)))
         self._gg = np.zeros((3, 4))
         self._ready = False
 
