@@ -36,8 +36,33 @@ def bezier(ctrl: np.ndarray, u: np.ndarray, deriv: int = 0) -> np.ndarray:
         flat = np.diff(flat, axis=0)
         factor *= flat.shape[0]
     m = flat.shape[0] - 1
-    out = factor * (bernstein_matrix(m, np.atleast_1d(u)) @ flat)
-    return out.reshape((len(np.atleast_1d(u)),) + p.shape[1:])
+    u = np.atleast_1d(np.asarray(u, dtype=float))
+    out = factor * _banded_product(m, u, flat)
+    return out.reshape((len(u),) + p.shape[1:])
+
+
+def _banded_product(n: int, u: np.ndarray, flat: np.ndarray, block: int = 256) -> np.ndarray:
+    """Bernstein matrix (len(u), n + 1) @ flat, skipping the negligible basis values.
+
+    B_{i,n}(u) is a binomial probability; beyond n u +- (12 sigma + 40) it is below 1e-30
+    (Chernoff bound), so each block of parameters only needs a window of columns.
+    """
+    if n <= 300:
+        return bernstein_matrix(n, u) @ flat
+    uc = np.clip(u, 0.0, 1.0)
+    order = np.argsort(uc)
+    out = np.empty((len(u), flat.shape[1]))
+    for a in range(0, len(u), block):
+        idx = order[a:a + block]
+        ub = uc[idx]
+        sig = np.sqrt(n * ub * (1 - ub))
+        lo = int(max(np.floor(np.min(n * ub - 12 * sig)) - 40, 0))
+        hi = int(min(np.ceil(np.max(n * ub + 12 * sig)) + 40, n))
+        i = np.arange(lo, hi + 1, dtype=float)[None, :]
+        logc = gammaln(n + 1) - gammaln(i + 1) - gammaln(n - i + 1)
+        b = np.exp(logc + xlogy(i, ub[:, None]) + xlog1py(n - i, -ub[:, None]))
+        out[idx] = b @ flat[lo:hi + 1]
+    return out
 
 
 def bezier_at_arclength(ctrl: np.ndarray, fractions: np.ndarray, n_fine: int = 4000

@@ -207,6 +207,8 @@ class CenterLine:
             for cs, cz in (out[j - 1], out[j]):
                 idx = np.argsort(np.abs(cs - sj))[:3]
                 cz[idx] = zj + m * (cs[idx] - sj)
+        self._ctrl_delta = np.array([np.max(np.abs(cz - self.table_elevation(cs)))
+                                     for cs, cz in out])
         return out
 
     def _build_elevation(self) -> None:
@@ -256,6 +258,28 @@ class CenterLine:
     def slope(self, s: np.ndarray) -> np.ndarray:
         """Slope angle theta_s = atan(dz/ds), rad, negative downhill."""
         return np.arctan(self.grade(s))
+
+    def elevation_error_bound(self, s: np.ndarray) -> np.ndarray:
+        """Bound (m) on |smoothed - table elevation| at stations s.
+
+        The segment's Bezier is E f(X) with X = a + L B / n, B ~ Binomial(n, u), and f the
+        piecewise-linear table line, so |E f(X) - f(s)| <= sigma(s) sum |slope jumps in the
+        segment| with sigma^2 = (s - a)(b - s) / n, plus the largest change made to the
+        control points at the junctions.
+        """
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        j = self.segment_index(s)
+        out = np.empty_like(s)
+        slopes = np.diff(self._zt) / np.diff(self._st)
+        jumps = np.abs(np.diff(slopes))  # at interior table stations self._st[1:-1]
+        for k in np.unique(j):
+            cs, _ = self._ctrl[k]
+            a, b, n = cs[0], cs[-1], len(cs) - 1
+            inside = (self._st[1:-1] > a) & (self._st[1:-1] < b)
+            m = j == k
+            sig = np.sqrt(np.clip((s[m] - a) * (b - s[m]), 0.0, None) / n)
+            out[m] = sig * jumps[inside].sum() + self._ctrl_delta[k]
+        return out
 
     def elevation_error_at_table(self) -> float:
         """max |smoothed - table| elevation over the table stations on the line, m."""
