@@ -15,11 +15,13 @@ pygame is imported here and in the play/render modules only, never by the physic
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
-import pygame
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+import pygame  # noqa: E402
 
 from .errors import SceneError
 from .inputs import clip
@@ -88,24 +90,22 @@ class DeviceConfig:
     def from_mapping(cls, table: Mapping[str, Any], file: str = "<scene>",
                      prefix: str = "controller") -> DeviceConfig:
         """Build from a scene table; raise :class:`SceneError` naming file and field."""
-        known = {f.name: f.type for f in fields(cls)}
-        kwargs: dict[str, Any] = {}
+        known = {f.name for f in fields(cls)}
         for key, value in table.items():
-            field_name = f"{prefix}.{key}"
+            name = f"{prefix}.{key}"
             if key not in known:
-                raise SceneError(file, field_name, f"one of {sorted(known)}", key)
+                raise SceneError(file, name, f"one of {sorted(known)}", key)
+            is_number = isinstance(value, (int, float)) and not isinstance(value, bool)
             if key.startswith("axis"):
-                if not isinstance(value, int) or isinstance(value, bool) or value < 0:
-                    raise SceneError(file, field_name, "an integer axis index >= 0", value)
-            elif not isinstance(value, (int, float)) or isinstance(value, bool):
-                raise SceneError(file, field_name, "a number", value)
-            kwargs[key] = value
-        try:
-            return cls(**kwargs)
-        except ValueError as e:
-            name = str(e).split(" ", 1)[0]
-            raise SceneError(file, f"{prefix}.{name}", str(e).split(" ", 1)[1],
-                             kwargs.get(name)) from None
+                if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
+                    raise SceneError(file, name, "an integer axis index >= 0", value)
+            elif not (is_number and math.isfinite(value)):
+                raise SceneError(file, name, "a finite number", value)
+            elif key == "dead_zone" and not 0.0 <= value < 1.0:
+                raise SceneError(file, name, "a fraction of stick travel in [0, 1)", value)
+            elif key == "key_ramp" and value < 0.0:
+                raise SceneError(file, name, "a ramp time >= 0 s", value)
+        return cls(**dict(table))
 
 
 def _limited(m_alpha: float, m_hs: float, m_alpha_max: float, m_hs_max: float
