@@ -9,26 +9,17 @@ os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 import numpy as np
 import pygame
 import pytest
-from test_play_loop import META, FakeClock, Scheduled, key, script
-from test_play_support import FINISH, TIMING, SlidingPoint, make_grid
+import test_play_loop
+from test_play_loop import META, SIZE, FakeClock, Scheduled, key, script
+from test_play_support import FINISH, TIMING, SlidingPoint
 
 from skeleton_exudyn.cli import main
-from skeleton_exudyn.play import LogPlayback, LoopOptions, ReplayLoop, open_window
-from skeleton_exudyn.render import Renderer
+from skeleton_exudyn.play import LogPlayback, LoopOptions, ReplayLoop
 from skeleton_exudyn.runlog import RunLogWriter, read_runlog
 from skeleton_exudyn.runner import RunSession
 
-SIZE = (320, 180)
-
-
-@pytest.fixture(scope="module")
-def screen():
-    return open_window(SIZE)
-
-
-@pytest.fixture(scope="module")
-def renderer(screen):
-    return Renderer.from_grid(SIZE, make_grid(), timing=TIMING, view_distance=40.0)
+screen = test_play_loop.screen        # the same window and renderer fixtures
+renderer = test_play_loop.renderer
 
 
 @pytest.fixture(scope="module")
