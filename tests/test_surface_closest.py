@@ -18,6 +18,7 @@ from track_builder.grid import SectionGrid
 from track_builder.surface import (
     OUT_BEYOND,
     OUT_DIST,
+    OUT_ITER,
     OUT_S,
     OUT_SIZE,
     OUT_W,
@@ -181,3 +182,28 @@ def test_kernel_from_njit_matches_python_and_is_deterministic(bumpy):
     np.testing.assert_allclose(out[:, OUT_S], s, atol=1e-8)
     np.testing.assert_allclose(out[:, OUT_W], w, atol=1e-8)
     assert np.all(np.isfinite(out[:, OUT_DIST]))
+
+
+def test_shipped_curve_track_queries_converge():
+    """On a built curve track (parameter speed jumps where the outer wall leaves the floor)
+    cold and warm queries converge, and the normals agree with the facets."""
+    from track_builder.mesh import TrackMesh
+    from track_builder.track import load_track
+
+    grid = load_track("s_bend", use_cache=False, progress=False).grid
+    surf, mesh = Surface(grid), TrackMesh.from_grid(grid)
+    f = np.random.default_rng(8).integers(0, mesh.n_triangles, 4000)
+    c = surf.closest(mesh.centroids[f])
+    assert np.all(c.iterations > 0)
+    assert np.max(np.abs(c.dist)) < 5e-3  # facets lie within millimetres of the surface
+    assert np.min(np.einsum("ij,ij->i", c.normal, mesh.normals[f])) > np.cos(np.radians(5))
+    # a step loop's chain along the outer junction of the fillet, 2 mm above the ice
+    for w0 in (-0.63, 0.63):
+        s = np.arange(surf.s_min + 1, surf.s_max - 1, 0.3)
+        e = surf.evaluate(s, np.full_like(s, w0))
+        x = np.ascontiguousarray(e.point + 0.002 * e.normal)
+        warm = np.array([[s[0], w0]])
+        for j in range(len(s)):
+            out = surf.query(x[j:j + 1], warm)
+            assert 0 < out[0, OUT_ITER] <= 6
+            warm = out[:, OUT_S:OUT_W + 1].copy()

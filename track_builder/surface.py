@@ -43,7 +43,10 @@ OUT_KAPPA_S = 18  # normal curvature along t_s, 1/m, positive when the ice curve
 OUT_KAPPA_W = 19  # normal curvature along the w line, 1/m (the fillet seen from the channel > 0)
 OUT_SIZE = 20
 
-MAX_ITER = 8
+# Newton evaluations allowed. 12 rather than 8: where a curve section's outer side leaves the
+# floor, the grid's parameter speed |P_w| jumps (1 -> 2.6 on the shipped tracks) and Newton
+# needs up to 9-11 evaluations there from a cold seed (measured: park_city, 20 000 points).
+MAX_ITER = 12
 TOL = 1e-9  # m, Newton step length at which the closest point counts as converged
 
 
@@ -276,6 +279,11 @@ def closest_point_nb(arrays, x0, x1, x2, s0, w0, out, max_iter=MAX_ITER, tol=TOL
     i = -1
     it = 0
     converged = False
+    f_acc = np.inf  # distance at the last accepted iterate (s_acc, w_acc), m
+    s_acc = s
+    w_acc = w
+    ds = 0.0
+    dw = 0.0
     while True:
         it += 1
         k = _locate(sk, sbins, s, k)
@@ -289,6 +297,19 @@ def closest_point_nb(arrays, x0, x1, x2, s0, w0, out, max_iter=MAX_ITER, tol=TOL
         r2 = p2 - x2
         gs = a0 * r0 + a1 * r1 + a2 * r2
         gw = b0 * r0 + b1 * r1 + b2 * r2
+        f = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+        # 1e-11 m: above the rounding of r for coordinates of a few km
+        if f > f_acc + 1e-11 and it < max_iter:
+            # the last step went uphill (the parameter speed can change fast within a cell,
+            # e.g. where a curve's outer wall leaves the floor): halve it and look again
+            ds *= 0.5
+            dw *= 0.5
+            s = s_acc + ds
+            w = w_acc + dw
+            continue
+        f_acc = f
+        s_acc = s
+        w_acc = w
         jss = a0 * a0 + a1 * a1 + a2 * a2
         jsw = a0 * b0 + a1 * b1 + a2 * b2
         jww = b0 * b0 + b1 * b1 + b2 * b2
@@ -328,6 +349,8 @@ def closest_point_nb(arrays, x0, x1, x2, s0, w0, out, max_iter=MAX_ITER, tol=TOL
             break
         if it >= max_iter:
             break
+        ds = s_new - s
+        dw = w_new - w
         s = s_new
         w = w_new
     u = _patch(D, k, i, 3, bs, dbs, ddbs, bw, dbw, ddbw)[0]
@@ -537,6 +560,8 @@ class Surface:
 
         warm : (n, 2) last (s, w) per point, m; None (or NaN rows) -> a global seed from the
         nearest grid node. Newton stops at a step below ``tol`` m or after ``max_iter``.
+        Points farther from the ice than its local radius of curvature (e.g. > 0.125 m above
+        a fillet) converge slowly, by Gauss-Newton steps, and may report iterations < 0.
         """
         xs = _as_points(points)
         if warm is None:
