@@ -156,19 +156,6 @@ def write_glb(log: RunLog, path: str | Path, track: Any = None) -> dict[str, Any
     return {"glb": str(path), "track_mesh": track is not None, "path_points": len(log)}
 
 
-def _load_track(log: RunLog) -> tuple[Any, str]:
-    name = log.meta.get("track") or log.meta.get("track_name")
-    if not name:
-        return None, "no track named in the log; GLB holds the path only"
-    try:
-        from track_builder.track import load_track
-
-        return load_track(name, progress=False), ""
-    except Exception as e:  # any failure only means: path without the track
-        return None, (f"track {name!r} could not be loaded ({type(e).__name__}: {e}); "
-                      "GLB holds the path only")
-
-
 def export(log_path: str | Path, *, csv_path: str | Path | None = None,
            parquet_path: str | Path | None = None, glb_path: str | Path | None = None,
            track: Any = None, load_track: bool = True) -> dict[str, Any]:
@@ -188,7 +175,10 @@ def export(log_path: str | Path, *, csv_path: str | Path | None = None,
     out: dict[str, Any] = {"log": str(log_path)}
     note = ""
     if glb_path and track is None and load_track:
-        track, note = _load_track(log)
+        from .report import load_log_track
+
+        track, note = load_log_track(log.meta)
+        note = note and f"{note}; GLB holds the path only"
     if csv_path:
         out.update(write_csv(log, csv_path))
     if parquet_path:

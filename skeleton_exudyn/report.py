@@ -107,6 +107,38 @@ class TrackInfo:
         return {f"C{n} in": s0 for n, s0, _ in self.curves}
 
 
+def _track_candidates(meta: dict[str, Any]) -> list[str]:
+    """Ways to find a log's track: as named, relative to the scene file, the shipped name."""
+    out = []
+    name = meta.get("track")
+    if name:
+        out.append(str(name))
+        scene = meta.get("scene_path")
+        if scene and not Path(str(name)).is_absolute():
+            out.append(str(Path(scene).parent / str(name)))
+    if meta.get("track_name"):
+        out.append(str(meta["track_name"]))
+    return list(dict.fromkeys(out))
+
+
+def load_log_track(meta: dict[str, Any], progress: bool = False) -> tuple[Any, str]:
+    """Load the track a log names (see :func:`_track_candidates`): (track or None, note)."""
+    tried = _track_candidates(meta)
+    if not tried:
+        return None, "no track named in the log"
+    try:
+        from track_builder.track import load_track
+    except ImportError as e:
+        return None, f"the track builder is not available ({e})"
+    errors = []
+    for cand in tried:
+        try:
+            return load_track(cand, progress=progress), ""
+        except Exception as e:  # any failure only means: try the next, else no track
+            errors.append(f"{type(e).__name__}: {e}")
+    return None, f"track {tried[0]!r} could not be loaded ({errors[0]})"
+
+
 def track_info(log: RunLog, track: Any = None, load: bool = True,
                progress: bool = False) -> TrackInfo:
     """The track of a log: ``track`` if given, else ``load_track(meta["track"])`` if ``load``.
@@ -117,14 +149,9 @@ def track_info(log: RunLog, track: Any = None, load: bool = True,
     note = ""
     name = log.meta.get("track") or log.meta.get("track_name")
     if track is None and load and name:
-        try:
-            from track_builder.track import load_track
-
-            track = load_track(name, progress=progress)
-        except Exception as e:  # any failure only means: no outline
-            note = (f"track {name!r} could not be loaded ({type(e).__name__}: {e}); "
-                    "figures drawn without the track outline")
-            track = None
+        track, note = load_log_track(log.meta, progress)
+        if track is None:
+            note += "; figures drawn without the track outline"
     elif track is None:
         note = ("no track named in the log" if not name else
                 f"track {name!r} not loaded") + "; figures drawn without the track outline"
