@@ -213,48 +213,56 @@ def section_u(section: np.ndarray) -> np.ndarray:
     return out
 
 
-def wall_inclination(section: np.ndarray, side: str) -> tuple[np.ndarray, np.ndarray]:
+def _half(side: str) -> np.ndarray:
+    """Indices of one half outward from the centre."""
+    return np.arange(N_SIDE, N_POINTS) if side == "left" else np.arange(N_SIDE - 1, -1, -1)
+
+
+def wall_inclination(section: np.ndarray, side: str, u: np.ndarray | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """Inclination of one half from the centre outward: (u at segment midpoints, angle rad).
 
-    Angle 0 = horizontal floor, pi/2 = vertical wall; side "left" or "right".
+    Angle 0 = horizontal floor, pi/2 = vertical wall; side "left" or "right";
+    u : the section's (80,) lateral arc lengths if already known.
     """
     sec = np.asarray(section, dtype=float)
-    u = section_u(sec)
-    idx = np.arange(N_SIDE, N_POINTS) if side == "left" else np.arange(N_SIDE - 1, -1, -1)
-    p = sec[idx]
-    d = np.diff(p, axis=0)
+    u = section_u(sec) if u is None else u
+    idx = _half(side)
+    d = np.diff(sec[idx], axis=0)
     out_sign = 1.0 if side == "left" else -1.0
     ang = np.arctan2(d[:, 1], out_sign * d[:, 0])
     return 0.5 * (u[idx][1:] + u[idx][:-1]), ang
 
 
 def equilibrium_point(section: np.ndarray, speed: float, curvature: float,
-                      slope: float = 0.0) -> tuple[float, float, float]:
+                      slope: float = 0.0, u: np.ndarray | None = None
+                      ) -> tuple[float, float, float]:
     """Where the outer wall's inclination equals the equilibrium roll: (u, y, z), m.
 
     The outer side is the right one in a left curve (curvature > 0). Clamped to the wall
-    top when the wall is not steep enough; (0, 0, 0) on a straight.
+    top when the wall is not steep enough; (0, 0, 0) on a straight. u : the section's
+    (80,) lateral arc lengths if already known.
     """
     if curvature == 0.0:
         return 0.0, 0.0, 0.0
     sec = np.asarray(section, dtype=float)
     side = "right" if curvature > 0 else "left"
-    um, ang = wall_inclination(sec, side)
+    u_all = section_u(sec) if u is None else np.asarray(u, dtype=float)
+    um, ang = wall_inclination(sec, side, u_all)
     psi = equilibrium_roll(speed, curvature, slope)
     above = np.nonzero(ang >= psi)[0]
-    u_all = section_u(sec)
-    idx = np.arange(N_SIDE, N_POINTS) if side == "left" else np.arange(N_SIDE - 1, -1, -1)
+    idx = _half(side)
     if len(above) == 0:
-        u = float(u_all[idx[-1]])
+        u = float(u_all[idx[-1]])  # clamped to the wall top
     elif above[0] == 0:
         u = float(um[0])
-    else:
+    else:  # inclinations sit at segment midpoints: interpolate between them
         k = above[0]
         f = (psi - ang[k - 1]) / (ang[k] - ang[k - 1])
         u = float(um[k - 1] + f * (um[k] - um[k - 1]))
-    order = np.argsort(u_all)
-    y = float(np.interp(u, u_all[order], sec[order, 0]))
-    z = float(np.interp(u, u_all[order], sec[order, 1]))
+    uh = u_all[idx] * (1.0 if side == "left" else -1.0)
+    y = float(np.interp(abs(u), uh, sec[idx, 0]))
+    z = float(np.interp(abs(u), uh, sec[idx, 1]))
     return u, y, z
 
 

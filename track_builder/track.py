@@ -104,20 +104,30 @@ class Track:
         """Triangles of the mesh between consecutive sections: (K - 1) * 2 * (I - 1)."""
         return (self.grid.n_sections - 1) * 2 * (self.grid.n_points - 1)
 
-    def section_yz(self, s: float) -> np.ndarray:
-        """2D section (80, 2) at station s (m), linear between the grid's sections."""
+    def _between(self, s: float) -> tuple[int, float]:
         gs = self.grid.s
         k = int(np.clip(np.searchsorted(gs, s) - 1, 0, len(gs) - 2))
-        f = float(np.clip((s - gs[k]) / (gs[k + 1] - gs[k]), 0.0, 1.0))
+        return k, float(np.clip((s - gs[k]) / (gs[k + 1] - gs[k]), 0.0, 1.0))
+
+    def section_yz(self, s: float) -> np.ndarray:
+        """2D section (80, 2) at station s (m), linear between the grid's sections."""
+        k, f = self._between(s)
         return (1.0 - f) * self.yz[k] + f * self.yz[k + 1]
+
+    def section_u(self, s: float) -> np.ndarray:
+        """Lateral arc lengths u (80,) of the section at station s (m), linear in s."""
+        k, f = self._between(s)
+        return (1.0 - f) * self.grid.u[k] + f * self.grid.u[k + 1]
 
     def equilibrium_point(self, s: float, speed: float) -> tuple[float, float, float]:
         """(u, y, z) in m on the outer wall at station s where a sled at speed (m/s)
         settles: wall inclination = atan(v^2 |kappa| / (g cos slope)). (0, 0, 0) on straights.
         """
         kappa = float(self.centerline.curvature(s)[0])
+        if kappa == 0.0:
+            return 0.0, 0.0, 0.0
         slope = float(self.centerline.slope(s)[0])
-        return equilibrium_point(self.section_yz(s), speed, kappa, slope)
+        return equilibrium_point(self.section_yz(s), speed, kappa, slope, self.section_u(s))
 
     def equilibrium_u(self, section_or_station: float | np.ndarray, speed: float,
                       curvature: float | None = None, slope: float = 0.0) -> float:
