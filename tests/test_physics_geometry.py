@@ -50,16 +50,19 @@ def _profile(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def trough_grid(slope: float = 0.1, length: float = 700.0, ds: float = 0.5,
-                wall: float = WALL) -> SectionGrid:
+                wall: float = WALL, bank: float = 0.0) -> SectionGrid:
     """Straight channel falling ``slope`` (rise/run) along +X, sections every ``ds`` m;
-    ``wall`` m of straight wall above each fillet."""
+    ``wall`` m of straight wall above each fillet; the section turned by ``bank`` rad about
+    the track direction (positive: the left side up)."""
     th = np.arctan(slope)
     s = np.arange(0.0, length + 0.5 * ds, ds)
     w = _profile_w(wall)
     lat, up = _profile(w)
     t = np.array([np.cos(th), 0.0, -np.sin(th)])
     n0 = np.array([np.sin(th), 0.0, np.cos(th)])
-    left = np.array([0.0, 1.0, 0.0])
+    y = np.array([0.0, 1.0, 0.0])
+    left = np.cos(bank) * y + np.sin(bank) * n0
+    n0 = -np.sin(bank) * y + np.cos(bank) * n0
     pts = (s[:, None, None] * t + lat[None, :, None] * left + up[None, :, None] * n0)
     return SectionGrid(s=s, w=w, points=pts, u=np.tile(w, (len(s), 1)),
                        segment=np.zeros(len(s), dtype=np.int64))
@@ -68,11 +71,12 @@ def trough_grid(slope: float = 0.1, length: float = 700.0, ds: float = 0.5,
 _CACHE: dict = {}
 
 
-def trough_surface(slope: float = 0.1, wall: float = WALL) -> Surface:
-    """Cached Surface of ``trough_grid(slope, wall=wall)``."""
-    if (slope, wall) not in _CACHE:
-        _CACHE[slope, wall] = Surface(trough_grid(slope, wall=wall))
-    return _CACHE[slope, wall]
+def trough_surface(slope: float = 0.1, wall: float = WALL, bank: float = 0.0) -> Surface:
+    """Cached Surface of ``trough_grid(slope, wall=wall, bank=bank)``."""
+    key = (slope, wall, bank)
+    if key not in _CACHE:
+        _CACHE[key] = Surface(trough_grid(slope, wall=wall, bank=bank))
+    return _CACHE[key]
 
 
 def random_state(rng: np.random.Generator, surface: Surface, model: SledModel,
