@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import importlib.util
 import json
+import sys
 from types import SimpleNamespace
 
 import numpy as np
@@ -92,15 +93,16 @@ def test_glb_without_a_loadable_track_holds_the_path_and_says_so(log_path, tmp_p
     assert [type(g).__name__ for g in scene.geometry.values()] == ["Path3D"]
 
 
-@pytest.mark.skipif(HAVE_PYARROW, reason="pyarrow is installed")
-def test_parquet_without_pyarrow_is_a_clear_error_and_writes_nothing(log_path, tmp_path):
+def test_parquet_without_pyarrow_is_a_clear_error_and_writes_nothing(log_path, tmp_path,
+                                                                     monkeypatch):
+    monkeypatch.setitem(sys.modules, "pyarrow", None)  # import pyarrow -> ImportError
     with pytest.raises(MissingDependency, match="pip install pyarrow"):
         export(log_path, csv_path=tmp_path / "a.csv", parquet_path=tmp_path / "a.parquet")
     assert not (tmp_path / "a.csv").exists() and not (tmp_path / "a.parquet").exists()
 
 
 @pytest.mark.skipif(not HAVE_PYARROW, reason="pyarrow is not installed")
-def test_parquet_round_trip(log_path, tmp_path):  # pragma: no cover - needs pyarrow
+def test_parquet_round_trip(log_path, tmp_path):
     import pyarrow.parquet as pq
 
     export(log_path, parquet_path=tmp_path / "a.parquet")
