@@ -177,3 +177,19 @@ def test_park_city_roll_rate_at_most_1_5(park):
     rate, at = max_roll_rate(park)
     assert rate <= 1.5 * 1.005
     assert park.s0 <= at <= park.s_end
+
+
+def test_elevation_bezier_c2_at_segment_junctions(park):
+    # B.12: the end control points of neighbouring segments are collinear and equally
+    # spaced in (s, z), so slope and vertical curvature match across each junction
+    from track_builder.bezier import bezier
+
+    for j in range(1, len(park._ctrl)):
+        (ca, za), (cb, zb) = park._ctrl[j - 1], park._ctrl[j]
+        la, lb = ca[-1] - ca[0], cb[-1] - cb[0]
+        d1a = bezier(za, [1.0], 1)[0] / la
+        d1b = bezier(zb, [0.0], 1)[0] / lb
+        assert abs(d1a - d1b) < 1e-9
+        d2a = bezier(za, [1.0], 2)[0] / la**2
+        d2b = bezier(zb, [0.0], 2)[0] / lb**2
+        assert abs(d2a) < 1e-6 and abs(d2b) < 1e-6

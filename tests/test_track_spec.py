@@ -186,6 +186,7 @@ def test_timing_names_unique():
     d = copy.deepcopy(BASE)
     d["timing"].append({"name": "split", "station": 80.0})
     expect_error(d, "timing[1].name")
+    expect_error(spec_with(("timing", 0, "name"), "C1 in"), "timing[0].name")
 
 
 # ---- files --------------------------------------------------------------------------------

@@ -51,6 +51,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -353,6 +354,9 @@ def parse_spec(data: dict, file: str = "<spec>", base_dir: Path | None = None) -
             c.fail(f"{where}.station", f"a station in [{station0:g}, {end:g}]", stn)
         if nm in names:
             c.fail(f"{where}.name", "a name not used by another timing point", nm)
+        if re.fullmatch(r"C\d+ (in|out)", nm):
+            c.fail(f"{where}.name", "a name other than the automatic curve points 'C<n> in/out'",
+                   nm)
         names.add(nm)
         timing.append((nm, stn))
     return TrackSpec(file=file, name=name, station0=station0, start_station=start,
