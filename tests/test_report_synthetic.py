@@ -164,6 +164,11 @@ def test_cli_json_prints_exactly_the_summary(tmp_path, capsys):
     assert main(["report", str(log), "--out", str(tmp_path / "o"), "--json", "--no-track"]) == 0
     printed = json.loads(capsys.readouterr().out)
     assert printed == json.loads((tmp_path / "o" / "summary.json").read_text())
+    # deterministic: the same log gives the same figures, byte for byte, and the same numbers
+    again = build_report([log], tmp_path / "o2", load_track=False)
+    assert {**again, "out": None} == {**printed, "out": None}
+    for f in printed["figures"]:
+        assert (tmp_path / "o" / f).read_bytes() == (tmp_path / "o2" / f).read_bytes(), f
 
 
 def test_two_runs_add_the_comparison_pages(tmp_path):
