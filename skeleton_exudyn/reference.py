@@ -401,18 +401,21 @@ class SledDAE:
         self.n_constraints = 5 if self.bilateral else 1
         self.m_alpha = self.m_hs = 0.0
         self._inertia = np.asarray(model.params.inertia, dtype=float)
-        self._cx = np.zeros((self.n_constraints, N_COORDS))
+        self._c_key: bytes | None = None
+        self._c_val: tuple[np.ndarray, np.ndarray] = (np.zeros(0), np.zeros((0, N_COORDS)))
 
     def constraints(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Gaps (m) and normalization, with their Jacobian (m, 8)."""
-        c_ep, ce = ep_constraint(x[EP])
+        """Gaps (m) and normalization, with their Jacobian (m, 8); cached on x."""
+        key = x.tobytes()
+        if key == self._c_key:
+            return self._c_val
+        c = np.empty(self.n_constraints)
         cx = np.zeros((self.n_constraints, N_COORDS))
-        cx[-1, EP] = ce
-        if not self.bilateral:
-            return np.array([c_ep]), cx
-        dist, cq = self.model.constraint(x)
-        cx[:4] = cq
-        return np.append(dist, c_ep), cx
+        c[-1], cx[-1, EP] = ep_constraint(x[EP])
+        if self.bilateral:
+            c[:4], cx[:4] = self.model.constraint(x)
+        self._c_key, self._c_val = key, (c, cx)
+        return c, cx
 
     def normal_forces(self, lam: np.ndarray) -> np.ndarray:
         """Runner normal forces (4,) of the multipliers, N (+ compression)."""
@@ -430,7 +433,9 @@ class SledDAE:
             w_fric = mdl.friction_matrix(x, xd)
             f -= w_fric @ np.abs(normal)  # friction leaves f; it comes back as W lambda
             w[:, :4] = w_fric * np.where(lam[:4] >= 0.0, 1.0, -1.0)  # step 2: sign rule
-            conv = np.append(mdl.constraint_gamma(x, xd, GAMMA_STEP), ep_convective(ed))
+            conv = np.empty(5)
+            conv[:4] = mdl.constraint_gamma(x, xd, GAMMA_STEP)
+            conv[4] = ep_convective(ed)
         else:
             conv = np.array([ep_convective(ed)])
         f[EP] += quadratic_velocity(e, ed, self._inertia)
