@@ -73,22 +73,22 @@ class Renderer:
     points : (K, I, 3) section grid points, m, with stations ``s`` (K,) and lateral parameter
     ``w`` (I,) (w = 0 on the profile line).  timing : (name, station m) pairs drawn as red
     lines.  floor_half_width : |w| below it is floor, m.  view_distance : m of track drawn
-    ahead.  fov : horizontal field of view, deg.
+    ahead.  fov : horizontal field of view, deg.  max_error, max_span : how finely
+    the sections are drawn across (see :meth:`columns`).  eye_offset : head in frame B, m (eq. 4.1).
     """
 
     def __init__(self, size: tuple[int, int], s: np.ndarray, w: np.ndarray, points: np.ndarray,
                  timing: Sequence[tuple[str, float]] = (), m_alpha_max: float = 100.0,
                  m_hs_max: float = 10.0, floor_half_width: float = 0.625,
                  view_distance: float = 90.0, fov: float = 80.0, stripe_every: float = 5.0,
-                 across_step: int = 2, eye_offset: Sequence[float] = (0.5, 0.0, 0.0)) -> None:
+                 max_error: float = 0.02, max_span: float = 0.6,
+                 eye_offset: Sequence[float] = (0.5, 0.0, 0.0)) -> None:
         points = np.asarray(points, dtype=float)
         if points.ndim != 3 or points.shape[2] != 3 or points.shape[:2] != (len(s), len(w)):
             raise ValueError(f"points must be ({len(s)}, {len(w)}, 3), got {points.shape}")
         self.size = (int(size[0]), int(size[1]))
         self.s = np.asarray(s, dtype=float)
-        cols = np.arange(0, len(w), max(1, across_step))
-        if cols[-1] != len(w) - 1:
-            cols = np.append(cols, len(w) - 1)
+        cols = self.columns(points, max_error, max_span)
         self.w = np.asarray(w, dtype=float)[cols]
         self.points = points[:, cols, :]
         self.timing = [(str(n), float(st)) for n, st in timing]
@@ -108,6 +108,36 @@ class Renderer:
         self.font = pygame.font.Font(None, 22)
         self.big = pygame.font.Font(None, 44)
         self.quads_drawn = 0
+
+    @staticmethod
+    def columns(points: np.ndarray, max_error: float = 0.02, max_span: float = 0.6
+                ) -> np.ndarray:
+        """Point indices across the sections that are drawn, so that each chord stays within
+        about ``max_error`` m of the points it skips (estimated as span x turn / 4, with the
+        turn at the 95th percentile over the sections) and spans at most ``max_span`` m; the
+        top segment at both ends (the lip) is always drawn.
+
+        points : (K, I, 3) m.  Flat floors and straight walls thus take few quads, fillets
+        many.
+        """
+        seg = np.diff(points, axis=1)                                  # (K, I-1, 3)
+        length = np.linalg.norm(seg, axis=2)
+        unit = seg / np.maximum(length, 1e-12)[..., None]
+        cos = np.clip(np.einsum("kij,kij->ki", unit[:, 1:], unit[:, :-1]), -1.0, 1.0)
+        turn = np.percentile(np.arccos(cos), 95, axis=0)   # (I-2,) rad at points 1..I-2
+        span = length.max(axis=0)                          # (I-1,) segment i -> i+1
+        n = points.shape[1]
+        keep = [0, 1]                                      # the top segment is the wall's lip
+        last = 1
+        for i in range(2, n - 2):
+            # would the chord last -> i + 1 skip too much?
+            chord = span[last:i + 1].sum()
+            bend = turn[last:i].sum()                      # turns at points last+1 .. i
+            if chord > max_span or chord * bend / 4.0 > max_error:
+                keep.append(i)
+                last = i
+        keep += [n - 2, n - 1]
+        return np.unique(keep)
 
     @classmethod
     def from_grid(cls, size: tuple[int, int], grid, **kwargs) -> Renderer:

@@ -63,6 +63,26 @@ def test_projection_puts_ahead_at_the_centre_left_to_the_left_and_up_above(rende
     np.testing.assert_allclose(px2[0], [cx, cy])
 
 
+def test_drawn_columns_follow_the_section_within_the_error_bound():
+    grid = make_grid()
+    cols = Renderer.columns(grid.points, max_error=0.003, max_span=0.6)
+    assert cols[0] == 0 and cols[-1] == 79 and {1, 78} <= set(cols)
+    assert len(cols) < 40                      # flat floor and straight walls take few
+    floor = np.abs(grid.w[cols]) < 0.6
+    assert 2 <= floor.sum() <= 4
+    # every dropped point lies within the bound of the chord between its drawn neighbours
+    pts = grid.points[::40]
+    worst = 0.0
+    for a, b in zip(cols[:-1], cols[1:], strict=True):
+        p0, p1 = pts[:, a], pts[:, b]
+        d = (p1 - p0) / np.linalg.norm(p1 - p0, axis=1, keepdims=True)
+        for i in range(a + 1, b):
+            v = pts[:, i] - p0
+            off = v - np.einsum("kj,kj->k", v, d)[:, None] * d
+            worst = max(worst, float(np.linalg.norm(off, axis=1).max()))
+    assert worst < 0.003
+
+
 def test_quads_are_painted_far_to_near_and_all_in_front(renderer):
     scr, col, dist = renderer.quads(view_at(62.0))
     assert len(dist) > 500
