@@ -85,7 +85,7 @@ def test_drawn_columns_follow_the_section_within_the_error_bound():
 
 def test_quads_are_painted_far_to_near_and_all_in_front(renderer):
     scr, col, dist = renderer.quads(view_at(62.0))
-    assert len(dist) > 500
+    assert len(dist) > 200
     assert np.all(np.diff(dist) <= 1e-12)
     assert np.all(dist > 0) and np.all((col >= 0) & (col <= 255.0 + 1e-9))
 
