@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from skeleton_exudyn import telemetry as tm
 from skeleton_exudyn.export import export
 from skeleton_exudyn.report import RUN_FIGURES, build_report
 from skeleton_exudyn.runlog import read_runlog
@@ -67,3 +68,26 @@ def test_export_of_a_real_run_with_the_track_mesh(real_run):
     scene = trimesh.load(d / "incline.glb", file_type="glb", force="scene")
     kinds = sorted(type(g).__name__ for g in scene.geometry.values())
     assert kinds == ["Path3D", "Trimesh"]
+
+
+def test_g_load_matches_the_normal_forces_on_a_banked_curve(tmp_path):
+    """Newton's law along the ice normal: m (a - g) . n = sum of the runner normal forces.
+
+    Friction and drag lie (nearly) in the ice plane, so the G-load derived from the logged
+    velocities and orientation must agree with the logged normal forces wherever all four
+    runners are on the ice; the finite-difference acceleration only blurs short transients.
+    """
+    pytest.importorskip("exudyn")
+    from skeleton_exudyn.runner import run_scene
+    from skeleton_exudyn.scene import load_scene
+
+    scene = load_scene(SCENES / "banked_curve.toml").with_overrides(duration=2.5)
+    log = read_runlog(run_scene(scene, out=tmp_path / "bc.npz", progress=False)["log"])
+    mass = log.meta["params"]["mass"]
+    on_ice = np.all(log["gap"] < 0, axis=1)
+    assert on_ice.sum() > 100
+    err = (tm.g_load_normal(log["t"], log["vel"], log["quat"]) * mass * G
+           - tm.lambda_sum(log["lam"])) / (mass * G)
+    assert np.median(np.abs(err[on_ice])) < 1e-3
+    assert np.percentile(np.abs(err[on_ice]), 90) < 0.02
+    assert tm.g_load_normal(log["t"], log["vel"], log["quat"]).max() > 1.2  # it does corner
