@@ -105,16 +105,24 @@ def test_no_jumps_along_s(name, request):
 
 
 def test_shape_is_standard_with_zero_rate_at_curve_ends(park):
+    # b = S(f) = 3 f^2 - 2 f^3 with f = (s - s_entry) / Lc: one section into the clothoid
+    # the shape has moved by at most S(ds / Lc) times its full change, i.e. O(ds^2):
+    # the shape is C1 in s at the curve's ends (zero rate), not only continuous
+    from track_builder.assembly import curve_frames
+
     g = park.grid
     std = standard_section()
+    frames = curve_frames(park.spec)
     for c in park.curves:
-        for s_end in (c.s_entry, c.s_exit):
+        full = np.abs(frames[c.segment] - std).max()
+        for s_end, lc, step in ((c.s_entry, c.s_arc_start - c.s_entry, 1),
+                                (c.s_exit, c.s_exit - c.s_arc_end, -1)):
             k = int(np.argmin(np.abs(g.s - s_end)))
             np.testing.assert_allclose(park.yz[k], std, atol=1e-9)
-            ds = g.s[k + 1] - g.s[k]
-            # smoothstep: the shape starts changing quadratically, rate O(ds)
-            step = np.abs(park.yz[k + 1] - park.yz[k]).max() / ds
-            assert step < 0.5 * ds * 60
+            f = abs(g.s[k + step] - g.s[k]) / lc
+            moved = np.abs(park.yz[k + step] - park.yz[k]).max()
+            assert moved <= (3 * f**2 - 2 * f**3) * full * (1 + 1e-9) + 1e-12
+            assert moved > 0.0
 
 
 def test_constant_arc_section_for_parametric_curves(banked):
