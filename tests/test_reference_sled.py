@@ -45,16 +45,6 @@ def run(cls, track, contact, seconds, *, dt=0.01, params=None, start=None, **ext
     return out
 
 
-def equilibrium_start(track, station: float, speed: float) -> StartSpec:
-    """Start on the outer wall of a curve where its inclination is the equilibrium roll."""
-    u_eq = track.equilibrium_u(station, speed)
-    ws = np.linspace(track.grid.w[0], track.grid.w[-1], 4001)
-    us = track.surface.evaluate(np.full(ws.shape, station), ws).u
-    order = np.argsort(us)
-    return StartSpec(station=station, speed=speed,
-                     lateral=float(np.interp(u_eq, us[order], ws[order])))
-
-
 @pytest.mark.parametrize("contact", ["bilateral", "compliant"])
 def test_incline_speed_agrees_with_exudyn(incline, contact):
     ref = run(ReferenceStepper, incline, contact, 2.0)
@@ -118,13 +108,16 @@ def test_run_loop_turns_a_failure_into_a_stop_reason(tmp_path, incline):
     assert read_runlog(tmp_path / "fail.npz").result["stop_reason"] == "solver_failure"
 
 
+CURVE_ENTRY = StartSpec(station=40.0, speed=20.0)  # 20 m before the clothoid into the helix
+
+
 @pytest.mark.parametrize("weighting", ["thesis", "consistent"])
 def test_banked_curve_roll_agrees_with_exudyn(banked, weighting):
-    start = equilibrium_start(banked, 130.0, 25.0)
-    ref = run(ReferenceStepper, banked, "compliant", 2.0, start=start,
+    """Unsteered entry into the R = 25 m helix: the sled rolls up the outer wall."""
+    ref = run(ReferenceStepper, banked, "compliant", 2.5, start=CURVE_ENTRY,
               reference_weighting=weighting)
-    exu = run(ExudynStepper, banked, "compliant", 2.0, start=start)
-    assert np.degrees(np.abs(ref["roll"]).max()) > 45.0  # up on the wall
+    exu = run(ExudynStepper, banked, "compliant", 2.5, start=CURVE_ENTRY)
+    assert np.degrees(np.abs(ref["roll"]).max()) > 30.0  # up on the wall
     assert np.degrees(np.max(np.abs(ref["roll"] - exu["roll"]))) <= 0.5
     # Exudyn's generalized-alpha at rho_inf = 0 is the consistent weighting: same numbers
     tol = 1e-3 if weighting == "consistent" else 2e-2
@@ -141,9 +134,8 @@ def test_incline_agrees_at_small_step(incline, contact):
 
 @pytest.mark.slow
 def test_banked_curve_roll_agrees_at_small_step(banked):
-    start = equilibrium_start(banked, 130.0, 25.0)
-    ref = run(ReferenceStepper, banked, "compliant", 2.0, dt=0.001, start=start)
-    exu = run(ExudynStepper, banked, "compliant", 2.0, dt=0.001, start=start)
+    ref = run(ReferenceStepper, banked, "compliant", 2.5, dt=0.001, start=CURVE_ENTRY)
+    exu = run(ExudynStepper, banked, "compliant", 2.5, dt=0.001, start=CURVE_ENTRY)
     assert np.degrees(np.max(np.abs(ref["roll"] - exu["roll"]))) <= 0.5
 
 
