@@ -269,9 +269,11 @@ class PlayLoop:
     """The interactive loop over one or more attempts (restart starts a new one).
 
     new_session(attempt) -> RunSession : builds attempt 0, 1, ... (each with its own log).
-    renderer : draws the view.  source : the input source the sessions use (its
-    ``handle_event`` and ``reset`` are called when present).  timing : (name, station m).
-    events : returns the pending pygame events.  clock / sleep : wall clock and sleep, s.
+    renderer : draws the view.  source : the input source; the loop calls it once per step
+    with the state at the start of the step and hands the moments to the session (its
+    ``handle_event`` gets every pygame event and ``reset`` is called on restart, when
+    present).  timing : (name, station m).  events : returns the pending pygame events.
+    clock / sleep : wall clock and sleep, s (replaceable for tests).
     """
 
     def __init__(self, new_session: Callable[[int], Any], renderer: Renderer,
@@ -291,17 +293,12 @@ class PlayLoop:
         """Play until quit (or, without ``hold_at_end``, until the run ends); return the
         result dictionary of the last attempt, with ``attempts`` and ``logs``."""
         opts = self.options
-        attempt = 0
-        session = self.new_session(attempt)
-        pacer = Pacer(session.stepper.dt, opts.speed, clock=self.clock)
+        self._start_attempt(0)
+        session = self.session
+        pacer = self.pacer = Pacer(session.stepper.dt, opts.speed, clock=self.clock)
         pacer.start(session.t)
-        splits, gload = _Splits(self.timing), _LiveGLoad()
-        gload.add(session.t, session.state.vel, session.state.quat)
-        last_moments = (0.0, 0.0)
         wall_start = self.clock()
-        frame_period = 1.0 / opts.fps
-        quit_ = False
-        warming = True
+        quit_, warming = False, True
         try:
             while True:
                 frame_start = self.clock()
@@ -310,38 +307,11 @@ class PlayLoop:
                                  and frame_start - wall_start >= opts.max_wall):
                     quit_ = True
                     break
-                if keys.restart:
-                    self._close(session, pacer, "restarted", "restarted by the user")
-                    pacer.reset_counters()
-                    self.frame_times = FrameTimes()
-                    attempt += 1
-                    if self.source is not None and hasattr(self.source, "reset"):
-                        self.source.reset()
-                    session = self.new_session(attempt)
-                    splits, last_moments = _Splits(self.timing), (0.0, 0.0)
-                    gload.clear()
-                    gload.add(session.t, session.state.vel, session.state.quat)
-                    pacer.start(session.t)
-                if keys.pause:
-                    if pacer.paused:
-                        pacer.resume(session.t)
-                    else:
-                        pacer.pause()
-                if keys.speed:
-                    pacer.set_speed(next_speed(pacer.speed, keys.speed), session.t)
+                self._apply_keys(keys)
+                session = self.session
                 if session.stop_reason is None:
                     due = pacer.steps_due(session.t)
-                    for _ in range(due):
-                        t0, s0 = session.t, float(session.diag.s)
-                        if self.source is not None:
-                            last_moments = self.source(session.t, session.state, session.diag)
-                            ended = session.advance(last_moments)
-                        else:
-                            ended = session.advance()
-                        splits.update(t0, s0, session.t, float(session.diag.s))
-                        gload.add(session.t, session.state.vel, session.state.quat)
-                        if ended is not None:
-                            break
+                    self._steps(due)
                     if warming and due:
                         # the first steps compile and fill caches: anchor the clock after them
                         warming = False
@@ -349,19 +319,18 @@ class PlayLoop:
                     else:
                         pacer.frame_done(session.t)
                 ended = session.stop_reason is not None
-                message = _end_message(session) if ended else ""
-                self._draw(session, pacer, splits, gload.value, last_moments, message)
+                self._draw(_end_message(session) if ended else "")
                 if ended and not opts.hold_at_end:
                     break
-                rest = frame_start + frame_period - self.clock()
+                rest = frame_start + 1.0 / opts.fps - self.clock()
                 if rest > 0:
                     self.sleep(rest)
         except KeyboardInterrupt:
             quit_ = True
         finally:
-            if quit_ and session.stop_reason is None:
-                session.interrupt()
-            self._close(session, pacer, None, None)
+            if quit_ and self.session.stop_reason is None:
+                self.session.interrupt()
+            self._close(None, None)
             if opts.screenshot:
                 pygame.image.save(self.screen, str(opts.screenshot))
         result = dict(self.results[-1])
@@ -369,21 +338,64 @@ class PlayLoop:
         result["logs"] = [r["log"] for r in self.results]
         return result
 
-    def _close(self, session: Any, pacer: Pacer, reason: str | None,
-               message: str | None) -> None:
+    def _start_attempt(self, attempt: int) -> None:
+        self.attempt = attempt
+        self.session = self.new_session(attempt)
+        self.splits, self.gload = _Splits(self.timing), _LiveGLoad()
+        self.gload.add(self.session.t, self.session.state.vel, self.session.state.quat)
+        self.moments = (0.0, 0.0)
+
+    def _apply_keys(self, keys: _Keys) -> None:
+        """Restart, pause and play-speed keys of one frame."""
+        pacer = self.pacer
+        if keys.restart:
+            self._close("restarted", "restarted by the user")
+            pacer.reset_counters()
+            self.frame_times = FrameTimes()
+            if self.source is not None and hasattr(self.source, "reset"):
+                self.source.reset()
+            self._start_attempt(self.attempt + 1)
+            pacer.start(self.session.t)
+        if keys.pause:
+            if pacer.paused:
+                pacer.resume(self.session.t)
+            else:
+                pacer.pause()
+        if keys.speed:
+            pacer.set_speed(next_speed(pacer.speed, keys.speed), self.session.t)
+
+    def _steps(self, n: int) -> None:
+        """Up to ``n`` physics steps (fewer when the run ends), inputs read before each."""
+        session = self.session
+        for _ in range(n):
+            t0, s0 = session.t, float(session.diag.s)
+            if self.source is not None:
+                self.moments = self.source(session.t, session.state, session.diag)
+                ended = session.advance(self.moments)
+            else:
+                ended = session.advance()
+            self.splits.update(t0, s0, session.t, float(session.diag.s))
+            self.gload.add(session.t, session.state.vel, session.state.quat)
+            if ended is not None:
+                return
+
+    def _close(self, reason: str | None, message: str | None) -> None:
+        """Close the current attempt's log (with ``reason`` if it is still running)."""
+        session = self.session
         if reason is not None and session.stop_reason is None:
             session.stop_reason, session.stop_message = reason, message
-        extra = {"mode": "play", "input": self.options.label, **pacer.stats(),
+        extra = {"mode": "play", "input": self.options.label, **self.pacer.stats(),
                  **self.frame_times.stats()}
         self.results.append(session.close(extra))
 
-    def _draw(self, session: Any, pacer: Pacer, splits: _Splits, g_load: float,
-              moments: tuple[float, float], message: str) -> None:
+    def _draw(self, message: str) -> None:
+        session, pacer = self.session, self.pacer
         st = session.state
         view = ViewState(t=st.t, pos=st.pos, quat=st.quat, vel=st.vel, s=float(session.diag.s),
-                         g_load=g_load, m_alpha=moments[0], m_hs=moments[1],
-                         splits=list(splits.passed), play_speed=pacer.speed, lag=pacer.lag,
-                         late=pacer.late, paused=pacer.paused,
+                         g_load=self.gload.value, m_alpha=self.moments[0],
+                         m_hs=self.moments[1], splits=list(self.splits.passed),
+                         play_speed=pacer.speed, lag=pacer.lag, late=pacer.late,
+                         paused=pacer.paused,
                          label=str(getattr(self.source, "name", self.options.label)),
                          message=message)
         t0 = time.perf_counter()
