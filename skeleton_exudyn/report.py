@@ -583,6 +583,8 @@ def render_figure(fig: Figure, runs: list[Run], info: TrackInfo, path: Path) -> 
     import matplotlib.pyplot as plt
 
     height = 4.5 if fig.rows == 1 else 2.3 * fig.rows + 0.8
+    if fig.three_d:
+        height = 6.5  # the 3D box is a cube: give it a square-ish canvas
     mfig = plt.figure(figsize=(8.0, height))
     axes = _axes(mfig, fig)
     fig.draw(axes, runs, info)
