@@ -181,19 +181,18 @@ class _Checker:
         return table
 
     def number(self, table: dict, key: str, where: str, *, positive: bool = False,
-               nonneg: bool = False, default: float | None = None,
-               required: bool = False) -> float | None:
+               default: float | None = None, required: bool = False) -> float | None:
         fld = f"{where}.{key}" if where else key
         if key not in table:
             if required:
                 self.fail(fld, "a number (missing)", show=False)
             return default
         v = table[key]
-        cond = "> 0" if positive else (">= 0" if nonneg else "")
+        cond = " > 0" if positive else ""
         if not _is_num(v):
-            self.fail(fld, f"a number {cond}".strip(), v)
-        if positive and v <= 0 or nonneg and v < 0:
-            self.fail(fld, f"a number {cond}", v)
+            self.fail(fld, f"a number{cond}", v)
+        if positive and v <= 0:
+            self.fail(fld, f"a number{cond}", v)
         return float(v)
 
     def string(self, table: dict, key: str, where: str, *, required: bool = False,
