@@ -30,7 +30,10 @@ Accuracy: the algorithmic accelerations of generalized-alpha lag the true ones,
 converge with first order only; a constant M (pendulum in Cartesian coordinates, the
 translations) keeps second order. ``weighting="consistent"`` evaluates M and C_x at the
 instant the forces are weighted to and is second order throughout; the thesis form stays the
-default because it is the algorithm being reproduced.
+default because it is the algorithm being reproduced. Measured on the sled: Exudyn's
+generalized-alpha at rho_inf = 0 gives the "consistent" numbers (banked-curve entry, 2.5 s:
+6 um and 1.5e-4 deg apart), the thesis form differs by 3 mm and 0.07 deg at dt = 0.01 and
+ten times less at dt = 0.001.
 
 Convergence test (tolerance 1e-12, k_max = 20 as in the thesis), scaled: each block of the
 residual (force rows, constraint rows) is divided by the size of the terms it sums, the
@@ -59,8 +62,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from .errors import LeftTrack, NonFiniteState, SolverFailure
-from .exudyn_backend import MAX_CM_DISTANCE, OUT_DIST, OUT_S, OUT_U
+from .errors import NonFiniteState, SolverFailure
+from .exudyn_backend import OUT_DIST, OUT_S, OUT_U, ExudynStepper
 from .kinematics import g_global_nb
 from .params import G, SledParams
 from .physics import S_BEYOND, S_DELTA, S_DIST, S_S, S_U, SledModel, initial_state
@@ -529,29 +532,28 @@ class ReferenceStepper:
                          omega=self._gg @ qd[EP], alpha=float(q[ALPHA]),
                          alpha_dot=float(qd[ALPHA]))
 
+    @property
+    def _t(self) -> float:
+        return self.integrator.t
+
     def _diagnostics(self, report: StepReport, wall: float) -> StepDiagnostics:
         it, m = self.integrator, self.model
         q, qd = it.x, it.xd
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))
-                and np.all(np.isfinite(it.lam))):
-            raise NonFiniteState("state or multipliers not finite", it.t)
         normal = self.dae.normal_forces(it.lam) if self.dae.bilateral else None
         m.evaluate(q, qd, self.dae.m_alpha, self.dae.m_hs, normal, want_jac=False)
         sc = m.last_scalars()
         lam = normal.copy() if normal is not None else m.normal_force_values()
         cm = m.cm_query(q)
-        s, u, cm_gap = float(cm[OUT_S]), float(cm[OUT_U]), float(cm[OUT_DIST])
         beyond = sc[:, S_BEYOND] > 0.5
-        if beyond.any():
-            raise LeftTrack(f"contact {int(np.argmax(beyond)) + 1} beyond the wall top", it.t, s)
-        if not abs(cm_gap) <= MAX_CM_DISTANCE:
-            raise LeftTrack(f"centre of mass {cm_gap:.2f} m from the surface", it.t, s)
-        extra = {"tension": float(np.count_nonzero(lam < 0.0)), "cm_gap": cm_gap,
+        extra = {"tension": float(np.count_nonzero(lam < 0.0)), "cm_gap": float(cm[OUT_DIST]),
                  "residual": report.residual, "projections": float(report.projections),
-                 "at_floor": float(report.at_floor),
-                 "ep_lambda": float(it.lam[-1])}
-        return StepDiagnostics(lam=lam, delta=sc[:, S_DELTA].copy(),
+                 "at_floor": float(report.at_floor), "ep_lambda": float(it.lam[-1])}
+        diag = StepDiagnostics(lam=lam, delta=sc[:, S_DELTA].copy(),
                                iterations=report.iterations, step_wall=wall,
-                               energy=m.energy(q, qd), s=s, u=u, contact_s=sc[:, S_S].copy(),
-                               contact_u=sc[:, S_U].copy(), gap=sc[:, S_DIST].copy(),
-                               beyond_wall=beyond, extra=extra)
+                               energy=m.energy(q, qd), s=float(cm[OUT_S]), u=float(cm[OUT_U]),
+                               contact_s=sc[:, S_S].copy(), contact_u=sc[:, S_U].copy(),
+                               gap=sc[:, S_DIST].copy(), beyond_wall=beyond, extra=extra)
+        # the same stop rules as the product backend (non-finite, beyond the wall top,
+        # overturned, centre of mass off the surface): one definition, not a copy
+        ExudynStepper._check(self, q, qd, beyond, cm, diag)
+        return diag
