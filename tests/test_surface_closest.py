@@ -207,3 +207,20 @@ def test_shipped_curve_track_queries_converge():
             out = surf.query(x[j:j + 1], warm)
             assert 0 < out[0, OUT_ITER] <= 6
             warm = out[:, OUT_S:OUT_W + 1].copy()
+
+
+def test_far_above_a_fillet_leaves_the_foot_of_the_normal(trough):
+    """0.2-0.4 m above a fillet (beyond its 0.125 m radius) the foot of the normal is a local
+    maximum of the distance along w: started there, the query leaves it for a real minimum."""
+    rng = np.random.default_rng(9)
+    n = 100
+    s = rng.uniform(1.0, 9.0, n)
+    w = np.sign(rng.uniform(-1, 1, n)) * rng.uniform(FLOOR_HALF + 0.04, FLOOR_HALF + 0.15, n)
+    e = trough.evaluate(s, w)
+    gap = rng.uniform(0.2, 0.4, n)
+    x = e.point + gap[:, None] * e.normal
+    c = trough.closest(x, np.column_stack([s, w]))
+    assert np.all(c.iterations > 0)
+    d = np.linalg.norm(x - c.point, axis=1)
+    assert np.all(d < gap - 1e-4)  # not stuck at the foot (d = gap there)
+    assert np.max(np.linalg.norm(np.cross(x - c.point, c.normal), axis=1)) < 3e-9

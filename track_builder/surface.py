@@ -48,6 +48,7 @@ OUT_SIZE = 20
 # needs up to 9-11 evaluations there from a cold seed (measured: park_city, 20 000 points).
 MAX_ITER = 12
 TOL = 1e-9  # m, Newton step length at which the closest point counts as converged
+FAR_GAP = 0.05  # m, gap along the normal from which a non-convex step shifts the Hessian
 
 
 # ---------------------------------------------------------------------------------------------
@@ -284,6 +285,10 @@ def closest_point_nb(arrays, x0, x1, x2, s0, w0, out, max_iter=MAX_ITER, tol=TOL
     w_acc = w
     ds = 0.0
     dw = 0.0
+    escapes = 0
+    vs = 0.0
+    vw = 0.0
+    gap2 = 0.0
     while True:
         it += 1
         k = _locate(sk, sbins, s, k)
@@ -317,12 +322,37 @@ def closest_point_nb(arrays, x0, x1, x2, s0, w0, out, max_iter=MAX_ITER, tol=TOL
         hsw = jsw + sw0 * r0 + sw1 * r1 + sw2 * r2
         hww = jww + ww0 * r0 + ww1 * r1 + ww2 * r2
         det = hss * hww - hsw * hsw
+        saddle = False
         if not (hss > 0.0 and hww > 0.0 and det > 1e-12 * hss * hww):
-            # Hessian not positive definite (far from the surface on its concave side):
-            # Gauss-Newton, whose matrix J^T J always is.
-            hss = jss
-            hsw = jsw
-            hww = jww
+            # Hessian not positive definite. Near the ice (a fast change of the parameter
+            # speed within a cell): Gauss-Newton, J^T J. Farther than FAR_GAP along the
+            # normal (beyond a fillet's radius of curvature, on its concave side)
+            # Gauss-Newton would crawl: shift the Hessian until it is positive definite.
+            c0 = a1 * b2 - a2 * b1
+            c1 = a2 * b0 - a0 * b2
+            c2 = a0 * b1 - a1 * b0
+            gap2 = (r0 * c0 + r1 * c1 + r2 * c2) ** 2 / (c0 * c0 + c1 * c1 + c2 * c2)
+            if gap2 > FAR_GAP * FAR_GAP:
+                lam_min = 0.5 * (hss + hww) - np.sqrt(0.25 * (hss - hww) ** 2 + hsw * hsw)
+                # direction of negative curvature, to leave a stationary point that is not
+                # a minimum (the foot of the normal beyond the radius of curvature)
+                if abs(hsw) > 1e-14 * (abs(hss) + abs(hww)):
+                    vs = hsw
+                    vw = lam_min - hss
+                elif hss < hww:
+                    vs = 1.0
+                    vw = 0.0
+                else:
+                    vs = 0.0
+                    vw = 1.0
+                saddle = True
+                mu = -lam_min + 0.05 * (jss + jww)
+                hss += mu
+                hww += mu
+            else:
+                hss = jss
+                hsw = jsw
+                hww = jww
             det = hss * hww - hsw * hsw
         # active set of the box [s_min, s_max] x [w_min, w_max]
         fix_s = (s <= s_min and gs > 0.0) or (s >= s_max and gs < 0.0)
@@ -345,6 +375,20 @@ def closest_point_nb(arrays, x0, x1, x2, s0, w0, out, max_iter=MAX_ITER, tol=TOL
         if not np.isfinite(step):
             break
         if step <= tol:
+            if saddle and escapes < 2:
+                escapes += 1
+                scale = 0.5 * np.sqrt(gap2) / np.sqrt(vs * vs * jss + 2.0 * vs * vw * jsw
+                                                      + vw * vw * jww)
+                s_new = min(max(s + vs * scale, s_min), s_max)
+                w_new = min(max(w + vw * scale, w_min), w_max)
+                if s_new == s and w_new == w:  # clamped: try the other way
+                    s_new = min(max(s - vs * scale, s_min), s_max)
+                    w_new = min(max(w - vw * scale, w_min), w_max)
+                ds = s_new - s
+                dw = w_new - w
+                s = s_new
+                w = w_new
+                continue
             converged = True
             break
         if it >= max_iter:
