@@ -152,3 +152,24 @@ def test_park_city_thesis_scene_path_agrees(dt):
               start=start)
     assert ref["s"][-1] > 55.0
     assert np.max(np.linalg.norm(ref["pos"] - exu["pos"], axis=1)) <= 0.03
+
+
+@pytest.mark.parametrize("signs", [(-1, -1, -1, -1), (-1, 1, 1, -1)])
+def test_friction_split_and_sign_rule(incline, signs):
+    """f + W lambda of the DAE is the model's total force with normal forces |lambda|,
+    whatever the signs of lambda (step 2: mu lambda and C_s lambda made positive)."""
+    from skeleton_exudyn.reference import SledDAE
+    from skeleton_exudyn.rigidbody import quadratic_velocity
+
+    stepper = ReferenceStepper(incline.surface, SledParams(), StartSpec(station=20.0),
+                               SolverSpec(contact="bilateral"))
+    stepper.reset()
+    dae = SledDAE(stepper.model)
+    x, xd = stepper.integrator.x.copy(), stepper.integrator.xd.copy()
+    xd[1] += 0.8  # some lateral slip, so the cornering force is not zero
+    lam = np.append(np.array(signs) * np.array([250.0, 300.0, 270.0, 310.0]), 0.0)
+    ev = dae.evaluate(0.0, x, xd, lam)
+    total = stepper.model.generalized_forces(x, xd, 0.0, 0.0, np.abs(lam[:4]))
+    total[3:7] += quadratic_velocity(x[3:7], xd[3:7], SledParams().inertia)
+    np.testing.assert_allclose(ev.force + ev.w @ lam, total, rtol=1e-12, atol=1e-9)
+    assert np.linalg.norm(ev.w[:, :4]) > 0 and np.all(ev.w[:, 4] == 0)
