@@ -602,28 +602,66 @@ def render_figure(fig: Figure, runs: list[Run], info: TrackInfo, path: Path) -> 
     plt.close(mfig)
 
 
+def summary_lines(r: dict[str, Any], max_splits: int = 14) -> list[str]:
+    """The key numbers of one run's summary as short text lines (for the overview page)."""
+    state = "cut short (no result)" if r["cut_short"] else str(r["stop_reason"])
+    lines = [f"{r['label']}  [{r['backend']}]  {state}",
+             f"{r['steps']} steps, {r['duration']:.2f} s, s {r['start_station']:.1f} -> "
+             f"{r['final_station']:.1f} m",
+             f"top speed {r['speed']['max']:.2f} m/s ({r['speed']['max_kmh']:.1f} km/h), "
+             f"max load {r['g_load']['max']:.2f} g",
+             ""]
+    reached = [(n, t) for n, t in r["splits"].items() if t is not None]
+    lines += [f"{n:<12s} {t:8.3f} s" for n, t in reached[:max_splits]]
+    if len(reached) > max_splits:
+        lines.append(f"... {len(reached) - max_splits} more in summary.json")
+    tab = r["table_5_3"]
+    if tab["time_c1_c4"] is not None:
+        pc, pt = tab["percent_vs_competition"], tab["percent_vs_thesis_simulation"]
+        lines += ["", f"C1 in -> C4 in {tab['time_c1_c4']:.3f} s: {pc['time_c1_c4']:+.1f} % vs "
+                  f"9.127, {pt['time_c1_c4']:+.1f} % vs 10.534"]
+    if tab["speed_c1"] is not None:
+        pc, pt = tab["percent_vs_competition"], tab["percent_vs_thesis_simulation"]
+        lines.append(f"speed at C1 in {tab['speed_c1']:.3f} m/s: {pc['speed_c1']:+.1f} % vs "
+                     f"12.611, {pt['speed_c1']:+.1f} % vs 12.470")
+    c = r["lambda_weight"]["correlation"]
+    comp = r["computation"]
+    share = comp["slow_share"]
+    lines += ["", "corr(sum lambda, m g cos roll): " + ("n/a" if c is None else f"{c:.3f}"),
+              f"steps slower than dt: {comp['slow_steps']}"
+              + ("" if share is None else f" ({100 * share:.2f} %)")]
+    return lines
+
+
 def render_overview(images: Sequence[Path], path: Path, title: str, cols: int = 4,
-                    shrink: int = 2) -> None:
-    """One page tiling already rendered figure PNGs (each shrunk by ``shrink``), with a title."""
+                    shrink: int = 2, text: Sequence[str] = ()) -> None:
+    """One page tiling already rendered figure PNGs (each shrunk by ``shrink``), with a title
+    and, in the first free cell, lines of ``text``."""
     from PIL import Image, ImageDraw, ImageFont  # Pillow comes with matplotlib
 
     tiles = []
     for p in images:
         with Image.open(p) as im:
             tiles.append(im.convert("RGB").reduce(shrink))
+    cw = max(t.width for t in tiles)
+    if text:
+        tiles.append(Image.new("RGB", (cw, tiles[0].height), "white"))
     cols = min(cols, len(tiles))
     rows = math.ceil(len(tiles) / cols)
-    cw = max(t.width for t in tiles)
     row_h = [max(t.height for t in tiles[r * cols:(r + 1) * cols]) for r in range(rows)]
     lines = title.splitlines()
     head = 16 + 26 * len(lines)
     page = Image.new("RGB", (cols * cw, head + sum(row_h)), "white")
+    draw = ImageDraw.Draw(page)
     y = head
     for r in range(rows):
         for c, tile in enumerate(tiles[r * cols:(r + 1) * cols]):
             page.paste(tile, (c * cw, y))
+            if text and r * cols + c == len(tiles) - 1:
+                font = ImageFont.load_default(size=13)
+                for i, line in enumerate(text):
+                    draw.text((c * cw + 20, y + 20 + 17 * i), line, fill="black", font=font)
         y += row_h[r]
-    draw = ImageDraw.Draw(page)
     for i, line in enumerate(lines):
         font = ImageFont.load_default(size=20 if i == 0 else 14)
         draw.text((page.width // 2, 10 + 26 * i), line, fill="black", font=font, anchor="ma")
@@ -685,13 +723,14 @@ def build_report(logs: Sequence[str | Path], out: str | Path | None = None, *,
             if bar is not None:
                 bar.update()
         pages = [([f"{pre}{f.name}.png" for f in RUN_FIGURES], f"{pre}overview.png",
-                  f"Run report - {r.label}") for pre, r in zip(prefixes, runs, strict=True)]
+                  f"Run report - {r.label}", summary_lines(rs))
+                 for pre, r, rs in zip(prefixes, runs, summary["runs"], strict=True)]
         if len(runs) == 2:
             pages.append(([f"{f.name}.png" for f in COMPARE_FIGURES], "compare_overview.png",
-                          f"Comparison - {runs[1].label} vs {runs[0].label}"))
-        for pngs, name, title in pages:
+                          f"Comparison - {runs[1].label} vs {runs[0].label}", ()))
+        for pngs, name, title, text in pages:
             note = f"\n{info.note}" if info.note else ""
-            render_overview([tmp / p for p in pngs], tmp / name, title + note)
+            render_overview([tmp / p for p in pngs], tmp / name, title + note, text=text)
             files.append(name)
             if bar is not None:
                 bar.update()

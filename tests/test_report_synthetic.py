@@ -11,7 +11,7 @@ from test_telemetry_synthetic import MASS, make_descent, synthetic_track
 
 from skeleton_exudyn.cli import main
 from skeleton_exudyn.errors import RunLogError
-from skeleton_exudyn.report import COMPARE_FIGURES, RUN_FIGURES, build_report
+from skeleton_exudyn.report import COMPARE_FIGURES, RUN_FIGURES, build_report, summary_lines
 from skeleton_exudyn.runlog import read_runlog
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -79,6 +79,8 @@ def test_summary_numbers_equal_values_computed_from_the_log(single):
     assert r["energy"]["total_change"] == pytest.approx(log["energy"][-1] - log["energy"][0])
     assert r["contacts"]["lift_off_steps"] == 5 and r["contacts"]["wall_steps"] == 3
     assert r["track_outline"] is True and r["cut_short"] is False
+    text = "\n".join(summary_lines(r))
+    assert f"C1 in -> C4 in {c4 - c1:.3f} s" in text and f"{v_c1:.3f} m/s" in text
 
 
 def test_without_the_track_the_report_says_so_and_still_draws(tmp_path):
