@@ -157,7 +157,7 @@ class ExudynStepper:
         ti.automaticStepSize = False
         ti.verboseMode = 0
         ti.generalizedAlpha.spectralRadius = float(self.solver.rho_inf)
-        ti.generalizedAlpha.computeInitialAccelerations = True
+        ti.generalizedAlpha.computeInitialAccelerations = False  # set in reset()
         ti.newton.relativeTolerance = float(self.solver.newton_tol)
         ti.newton.maxIterations = int(self.solver.max_iterations)
         ti.newton.useModifiedNewton = bool(self.solver.extra.get("modified_newton", True))
@@ -275,8 +275,10 @@ class ExudynStepper:
         self._lam[:] = 0.0
         self._lam_fric[:] = 0.0
         self._build(q0, qd0)
+        acc0, lam0 = self._initial_accelerations(q0, qd0)
+        self.mbs.systemData.SetODE2Coordinates_tt(list(acc0), self.exu.ConfigurationType.Initial)
         if self.bilateral:
-            self._lam[:] = self._static_lambda(q0, qd0)
+            self._lam[:] = lam0
             self._lam_fric[:] = self._lam
         try:
             with _quiet_stdio():
@@ -288,35 +290,43 @@ class ExudynStepper:
         diag = self._diagnostics(q0, qd0, 0, 0.0)
         return self._state(q0, qd0), diag
 
-    def _static_lambda(self, q, qd) -> np.ndarray:
-        """Multipliers of eq. 3.16 at the initial state (least squares, friction neglected):
-        a start value for the friction's normal forces."""
+    def _initial_accelerations(self, q, qd) -> tuple[np.ndarray, np.ndarray]:
+        """Accelerations (8,) and runner normal forces (4,) of eq. 3.16 at the initial state.
+
+        Exudyn cannot form the convective terms of user-function constraints, so its own
+        initial accelerations would be inconsistent with them and generalized-alpha would
+        start with a multiplier spike; these are handed to it instead. Bilateral: the
+        friction's normal forces are iterated to a fixed point (three passes).
+        """
         from .kinematics import rigid_mass_matrix, rigid_quadratic_velocity
 
-        m = self.model
-        p = self.params
-        f = m.generalized_forces(q, qd, 0.0, 0.0, np.zeros(4))
-        f[3:7] += rigid_quadratic_velocity(q[3:7], qd[3:7], p.inertia)
+        m, p = self.model, self.params
         mm = np.zeros((8, 8))
         mm[:7, :7] = rigid_mass_matrix(q[3:7], p.mass, p.inertia)
         mm[7, 7] = p.i_alpha
-        _, cq = m.constraint(q)
-        e = q[3:7]
-        ce = np.zeros((1, 8))
-        ce[0, 3:7] = 2.0 * e
-        a = np.vstack([cq, ce])
-        na = a.shape[0]
+        rows = [np.concatenate([np.zeros(3), 2.0 * q[3:7], [0.0]])]
+        rhs_c = [-2.0 * qd[3:7] @ qd[3:7]]
+        if self.bilateral:
+            _, cq = m.constraint(q)
+            rows = list(cq) + rows
+            rhs_c = list(-m.constraint_gamma(q, qd)) + rhs_c
+        a = np.array(rows)
+        na = len(rows)
         big = np.zeros((8 + na, 8 + na))
         big[:8, :8] = mm
         big[:8, 8:] = a.T
         big[8:, :8] = a
-        rhs = np.zeros(8 + na)
-        rhs[:8] = f
-        rhs[8:8 + 4] = -m.constraint_gamma(q, qd)
-        rhs[-1] = -2.0 * qd[3:7] @ qd[3:7]
-        sol = np.linalg.lstsq(big, rhs, rcond=None)[0]
-        # a supporting contact pushes along +n: the multiplier of C = (p - c) . n is negative
-        return -sol[8:12]
+        lam = np.zeros(4)
+        for _ in range(3 if self.bilateral else 1):
+            rhs = np.zeros(8 + na)
+            rhs[:8] = m.generalized_forces(q, qd, 0.0, 0.0, lam if self.bilateral else None)
+            rhs[3:7] += rigid_quadratic_velocity(q[3:7], qd[3:7], p.inertia)
+            rhs[8:] = rhs_c
+            sol = np.linalg.lstsq(big, rhs, rcond=None)[0]
+            if self.bilateral:
+                # a supporting contact pushes along +n: the multiplier of C is negative
+                lam = -sol[8:12]
+        return sol[:8], lam
 
     def step(self, m_alpha: float, m_hs: float) -> tuple[SledState, StepDiagnostics]:
         """Advance by dt with M_alpha (N m, on alpha) and M_HS (N m, about body z')."""

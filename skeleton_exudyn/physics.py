@@ -719,13 +719,30 @@ _ZERO8 = np.zeros(8)
 
 # ---------------------------------------------------------------- initial state
 
-def static_gap(model: SledModel, normal: np.ndarray) -> float:
-    """Gap (m, negative = penetration) of each runner end under a quarter of the weight
-    component along ``normal`` (compliant); 0 for bilateral."""
+def static_gap(model: SledModel, normal: np.ndarray, speed: float = 0.0,
+               kappa_s: float = 0.0) -> float:
+    """Gap (m, negative = penetration) of each runner end carrying a quarter of the normal
+    load m (g n_z + v^2 kappa_s) (weight plus centripetal term of a path of normal
+    curvature kappa_s, 1/m) for the compliant contact; 0 for bilateral."""
     if model.mode == MODE_BILATERAL:
         return 0.0
-    load = model.params.mass * G * max(float(normal[2]), 0.0) / 4.0
+    load = model.params.mass * max(G * float(normal[2]) + speed * speed * kappa_s, 0.0) / 4.0
     return -load / model.contact_stiffness
+
+
+def _track_rotation_rate(surface, s: float, w: float, speed: float) -> np.ndarray:
+    """Angular velocity (3,) in N, rad/s, of the surface frame (t_s, t_w, n) carried along s
+    at fixed w at ``speed`` m/s: what a sled following the track turns at."""
+    if getattr(surface, "evaluate", None) is None:
+        return np.zeros(3)
+    h = 0.05
+    ev = surface.evaluate(np.array([s - h, s + h]), np.array([w, w]))
+    frames = [np.column_stack([ev.t_s[i], ev.t_w[i], ev.normal[i]]) for i in range(2)]
+    rate = (frames[1] - frames[0]) / (2 * h) @ (0.5 * (frames[0] + frames[1])).T
+    omega_s = 0.5 * np.array([rate[2, 1] - rate[1, 2], rate[0, 2] - rate[2, 0],
+                              rate[1, 0] - rate[0, 1]])
+    ds_dt = speed / max(float(np.linalg.norm(ev.point[1] - ev.point[0]) / (2 * h)), 1e-9)
+    return omega_s * ds_dt
 
 
 def initial_state(model: SledModel, surface, start) -> tuple[np.ndarray, np.ndarray]:
@@ -734,20 +751,24 @@ def initial_state(model: SledModel, surface, start) -> tuple[np.ndarray, np.ndar
     The centre of mass is put c above the surface point at (start.station, start.lateral),
     body z' along the normal, x' along the track tangent turned by start.heading; a
     Gauss-Newton iteration (pseudo-inverse) moves q onto the contacts (bilateral: C = 0;
-    compliant: the static penetration) and the unit quaternion. The velocity start.speed
-    along the track tangent is projected (pseudo-inverse) onto C_q qd = 0, e . e_dot = 0.
+    compliant: the static penetration under weight and centripetal load) and the unit
+    quaternion. The velocity, start.speed along the track tangent with the angular velocity
+    of the track frame along s (zero on a straight, v / R about the curve axis in an arc),
+    is projected (pseudo-inverse) onto C_q qd = 0, e . e_dot = 0.
     """
-    from .kinematics import from_matrix
+    from .kinematics import from_matrix, g_global
 
     evaluate = getattr(surface, "evaluate", None)
     grid = getattr(surface, "grid", None)
+    w0 = start.lateral
     if evaluate is not None:
-        guess = np.asarray(evaluate(np.array([start.station]), np.array([start.lateral])).point)[0]
+        w0 = _w_of_u(surface, start.station, start.lateral)
+        guess = np.asarray(evaluate(np.array([start.station]), np.array([w0])).point)[0]
     elif grid is not None:
         guess = _grid_point(grid, start.station, start.lateral)
     else:
         guess = np.array([start.station, start.lateral, 0.0])
-    out = model.surface_point(guess, start.station, start.lateral)
+    out = model.surface_point(guess, start.station, w0)
     c, n, ts = out[0:3], out[3:6], out[6:9]
     ts = ts - (ts @ n) * n
     ts /= np.linalg.norm(ts)
@@ -758,10 +779,10 @@ def initial_state(model: SledModel, surface, start) -> tuple[np.ndarray, np.ndar
     rot = np.column_stack([xb, yb, n])
     q = np.zeros(8)
     q[3:7] = from_matrix(rot)
-    q[:3] = c + n * (model.params.c - static_gap(model, n))
+    target = static_gap(model, n, start.speed, float(out[18]))
+    q[:3] = c + n * (model.params.c - target)
     model.reset_warm(q)
     model._cm_warm[:] = out[12], out[13]
-    target = static_gap(model, n)
     for _ in range(30):
         dist, cq = model.constraint(q)
         e = q[3:7]
@@ -779,11 +800,23 @@ def initial_state(model: SledModel, surface, start) -> tuple[np.ndarray, np.ndar
     tc /= np.linalg.norm(tc)
     qd = np.zeros(8)
     qd[:3] = start.speed * tc
+    omega = _track_rotation_rate(surface, float(outc[12]), float(outc[13]), start.speed)
+    qd[3:7] = g_global(q[3:7]).T @ omega / 4.0
     _, cq = model.constraint(q)
     a = np.vstack([cq, np.concatenate([np.zeros(3), q[3:7], [0.0]])])
     qd -= np.linalg.pinv(a) @ (a @ qd)
     model._kin_key = None
     return q, qd
+
+
+def _w_of_u(surface, s: float, u: float) -> float:
+    """Section parameter w (m) of the point at lateral arc length u (m) at station s."""
+    w = np.linspace(surface.w_min, surface.w_max, 1601)
+    us = np.asarray(surface.evaluate(np.full_like(w, s), w).u)
+    if not (us[0] <= u <= us[-1]):
+        raise ValueError(f"start lateral {u} m lies outside the section "
+                         f"[{us[0]:.3f}, {us[-1]:.3f}] m at station {s} m")
+    return float(np.interp(u, us, w))
 
 
 def _grid_point(grid, s: float, w: float) -> np.ndarray:
