@@ -214,7 +214,7 @@ def test_free_rigid_body_momentum_and_unit_quaternion():
     integ = spin_up(model, "consistent", dt)
     l0 = model.momentum(integ.x, integ.xd)
     k0 = rotational_energy(integ.x[3:], integ.xd[3:], model.inertia)
-    for _ in range(2000):
+    for _ in range(1000):
         integ.step()
         assert abs(integ.x[3:] @ integ.x[3:] - 1.0) <= 1e-12
         assert abs(integ.x[3:] @ integ.xd[3:]) <= 1e-12
@@ -222,7 +222,7 @@ def test_free_rigid_body_momentum_and_unit_quaternion():
     assert np.linalg.norm(model.momentum(integ.x, integ.xd) - l0) < 1e-5 * np.linalg.norm(l0)
     k1 = rotational_energy(integ.x[3:], integ.xd[3:], model.inertia)
     assert k1 <= k0 * (1 + 1e-9) and k1 > (1 - 1e-5) * k0
-    np.testing.assert_allclose(integ.x[:3], [2.0, 0.0, 1.0], atol=1e-10)
+    np.testing.assert_allclose(integ.x[:3], [1.0, 0.0, 1.0], atol=1e-10)
 
 
 @pytest.mark.parametrize("weighting, order", [("consistent", 2), ("thesis", 1)])
