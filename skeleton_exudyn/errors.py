@@ -56,4 +56,4 @@ class LeftTrack(PhysicsError):
 
 
 STOP_REASONS = ("finish", "time_limit", "left_track", "solver_failure", "non_finite",
-                "interrupted")
+                "interrupted", "restarted")

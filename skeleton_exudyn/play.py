@@ -382,8 +382,8 @@ class PlayLoop:
     def _close(self, reason: str | None, message: str | None) -> None:
         """Close the current attempt's log (with ``reason`` if it is still running)."""
         session = self.session
-        if reason is not None and session.stop_reason is None:
-            session.stop_reason, session.stop_message = reason, message
+        if reason is not None:
+            session.stop(reason, message or "")
         extra = {"mode": "play", "input": self.options.label, **self.pacer.stats(),
                  **self.frame_times.stats()}
         self.results.append(session.close(extra))

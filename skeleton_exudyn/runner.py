@@ -152,10 +152,14 @@ class RunSession:
         self.stop_reason, self.stop_message = reason, message
         return reason
 
+    def stop(self, reason: str, message: str) -> None:
+        """End the run from outside (quit key, restart) unless it has ended already."""
+        if self.stop_reason is None:
+            self._stop(reason, message)
+
     def interrupt(self) -> None:
         """Mark the run as interrupted (Ctrl-C, window closed, quit key)."""
-        if self.stop_reason is None:
-            self._stop("interrupted", "interrupted by the user")
+        self.stop("interrupted", "interrupted by the user")
 
     def close(self, extra: dict[str, Any] | None = None) -> dict[str, Any]:
         """Write the final log with the result and return the result dictionary."""

@@ -13,6 +13,7 @@ expected. Layout (every table and key optional except ``scene.track``)::
               clip (bool, clip to the sled's limits); [inputs.autopilot] options, passed through
     [stop]    at_finish (bool), max_gap (m: centre of mass farther from the ice = left track)
     [output]  log (run-log path, relative to the working directory)
+    [controller]  game-controller mapping for play (axes, dead zone, scalings, key ramp)
 """
 
 from __future__ import annotations
@@ -130,7 +131,7 @@ CONTACTS = ("compliant", "bilateral")
 SURFACES = ("smooth", "centroid")
 FRICTION_LAMBDA = ("last_step", "iterate")
 INPUT_MODES = ("script", "autopilot", "none")
-TABLES = {"scene", "sled", "start", "solver", "inputs", "stop", "output"}
+TABLES = {"scene", "sled", "start", "solver", "inputs", "stop", "output", "controller"}
 
 
 def load_scene(path: str | Path) -> Scene:
@@ -172,6 +173,11 @@ def scene_from_dict(raw: dict[str, Any], where: str = "<scene>", *,
     out = _table(where, raw, "output")
     _keys(where, "output", out, {"log"})
     log = _str(where, "output.log", out["log"]) if "log" in out else None
+    controller = _table(where, raw, "controller")
+    if controller:
+        from .devices import DeviceConfig  # pygame only for scenes that map a controller
+
+        DeviceConfig.from_mapping(controller, where)
     return Scene(track=track, name=name, description=description, duration=duration,
                  params=params, start=start, solver=solver, inputs=inputs, stop=stop, log=log,
                  path=path, raw=raw)
