@@ -7,8 +7,9 @@ The GLB scene holds the track mesh (when the track named in the log can be loade
 centre of mass's path as a line; it is rotated from the simulator's Z-up frame to glTF's
 Y-up convention, so any viewer shows it upright.
 
-Every output is checked to be producible before any is written, and each file is written to
-a temporary name and renamed, so a failure leaves nothing partial.
+Every output is first written to a temporary name; only when all of them are complete are they
+renamed into place, so a failure (a corrupt log, pyarrow missing, a track mesh that cannot be
+built) leaves nothing partial.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import csv
 import json
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -77,20 +79,29 @@ def step_table(log: RunLog) -> tuple[list[str], list[str], list[np.ndarray]]:
     return names, units, cols
 
 
-def _replace_atomically(path: Path, write) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
+def _commit(jobs: list[tuple[Path, Callable[[Path], None]]]) -> None:
+    """Write every file to a temporary name first, then rename them all; on any failure
+    remove the temporary files, so either every output appears or none."""
+    staged: list[tuple[Path, Path]] = []
     try:
-        write(tmp)
-        os.replace(tmp, path)
+        for path, write in jobs:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(f".{path.name}.tmp")
+            staged.append((tmp, path))
+            write(tmp)
+        for tmp, path in staged:
+            os.replace(tmp, path)
     finally:
-        if tmp.exists():
-            tmp.unlink()
+        for tmp, _ in staged:
+            if tmp.exists():
+                tmp.unlink()
 
 
-def write_csv(log: RunLog, path: str | Path) -> dict[str, Any]:
-    """One row per step, a header of named columns with units; floats at full precision."""
-    names, _, cols = step_table(log)
+Table = tuple[list[str], list[str], list[np.ndarray]]
+
+
+def _csv_job(table: Table) -> Callable[[Path], None]:
+    names, _, cols = table
     # shortest round-trip text of each float; integers and flags as integers
     text = [list(map(str, c.astype(int).tolist())) if c.dtype.kind in "iub"
             else list(map(repr, c.astype(float).tolist())) for c in cols]
@@ -101,8 +112,14 @@ def write_csv(log: RunLog, path: str | Path) -> dict[str, Any]:
             w.writerow(names)
             w.writerows(zip(*text, strict=True))
 
-    _replace_atomically(Path(path), write)
-    return {"csv": str(path), "rows": len(log), "columns": len(names)}
+    return write
+
+
+def write_csv(log: RunLog, path: str | Path) -> dict[str, Any]:
+    """One row per step, a header of named columns with units; floats at full precision."""
+    table = step_table(log)
+    _commit([(Path(path), _csv_job(table))])
+    return {"csv": str(path), "rows": len(log), "columns": len(table[0])}
 
 
 class MissingDependency(SkeletonError, ImportError):
@@ -119,17 +136,22 @@ def _pyarrow():
     return pyarrow
 
 
-def write_parquet(log: RunLog, path: str | Path) -> dict[str, Any]:
-    """The same table as Parquet; each field's unit is also in its field metadata."""
+def _parquet_job(table: Table, meta: dict[str, Any]) -> Callable[[Path], None]:
     pa = _pyarrow()
-    names, units, cols = step_table(log)
+    names, units, cols = table
     fields = [pa.field(n, pa.from_numpy_dtype(c.dtype), metadata={"unit": u})
               for n, u, c in zip(names, units, cols, strict=True)]
-    table = pa.Table.from_arrays([pa.array(c) for c in cols],
-                                 schema=pa.schema(fields, metadata={
-                                     "meta": json.dumps(log.meta, default=str)}))
-    _replace_atomically(Path(path), lambda tmp: pa.parquet.write_table(table, tmp))
-    return {"parquet": str(path), "rows": len(log), "columns": len(names)}
+    pq = pa.Table.from_arrays([pa.array(c) for c in cols],
+                              schema=pa.schema(fields, metadata={
+                                  "meta": json.dumps(meta, default=str)}))
+    return lambda tmp: pa.parquet.write_table(pq, tmp)
+
+
+def write_parquet(log: RunLog, path: str | Path) -> dict[str, Any]:
+    """The same table as Parquet; each field's unit is also in its field metadata."""
+    table = step_table(log)
+    _commit([(Path(path), _parquet_job(table, log.meta))])
+    return {"parquet": str(path), "rows": len(log), "columns": len(table[0])}
 
 
 def path_scene(log: RunLog, track: Any = None):
@@ -149,10 +171,13 @@ def path_scene(log: RunLog, track: Any = None):
     return scene
 
 
+def _glb_job(log: RunLog, track: Any) -> Callable[[Path], None]:
+    return lambda tmp: Path(tmp).write_bytes(path_scene(log, track).export(file_type="glb"))
+
+
 def write_glb(log: RunLog, path: str | Path, track: Any = None) -> dict[str, Any]:
     """Write :func:`path_scene` as a binary glTF."""
-    data = path_scene(log, track).export(file_type="glb")
-    _replace_atomically(Path(path), lambda tmp: Path(tmp).write_bytes(data))
+    _commit([(Path(path), _glb_job(log, track))])
     return {"glb": str(path), "track_mesh": track is not None, "path_points": len(log)}
 
 
@@ -162,7 +187,8 @@ def export(log_path: str | Path, *, csv_path: str | Path | None = None,
     """Export a run log to the given files; returns what was written.
 
     The log is read (RunLogError naming the file) and pyarrow checked before anything is
-    written. ``track`` overrides loading the log's track for the GLB.
+    written; all files appear together or not at all. ``track`` overrides loading the log's
+    track for the GLB.
     """
     if not (csv_path or parquet_path or glb_path):
         raise ValueError("nothing to export: give --csv, --parquet and/or --glb")
@@ -170,22 +196,27 @@ def export(log_path: str | Path, *, csv_path: str | Path | None = None,
         if p and Path(p).is_dir():
             raise ValueError(f"{p}: is a folder, expected a file path")
     log = read_runlog(log_path)
-    if parquet_path:
-        _pyarrow()
     out: dict[str, Any] = {"log": str(log_path)}
-    note = ""
-    if glb_path and track is None and load_track:
-        from .report import load_log_track
-
-        track, note = load_log_track(log.meta)
-        note = note and f"{note}; GLB holds the path only"
+    jobs: list[tuple[Path, Callable[[Path], None]]] = []
+    table = step_table(log)
+    n_cols = len(table[0])
     if csv_path:
-        out.update(write_csv(log, csv_path))
+        jobs.append((Path(csv_path), _csv_job(table)))
+        out.update({"csv": str(csv_path), "rows": len(log), "columns": n_cols})
     if parquet_path:
-        out.update(write_parquet(log, parquet_path))
+        jobs.append((Path(parquet_path), _parquet_job(table, log.meta)))
+        out.update({"parquet": str(parquet_path), "rows": len(log), "columns": n_cols})
     if glb_path:
-        out.update(write_glb(log, glb_path, track))
-        out["note"] = note
+        note = ""
+        if track is None and load_track:
+            from .report import load_log_track
+
+            track, note = load_log_track(log.meta)
+            note = note and f"{note}; GLB holds the path only"
+        jobs.append((Path(glb_path), _glb_job(log, track)))
+        out.update({"glb": str(glb_path), "track_mesh": track is not None,
+                    "path_points": len(log), "note": note})
+    _commit(jobs)
     return out
 
 

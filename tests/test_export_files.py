@@ -113,6 +113,16 @@ def test_parquet_round_trip(log_path, tmp_path):
     assert table.schema.field("s [m]").metadata[b"unit"] == b"m"
 
 
+def test_a_failing_output_leaves_no_other_output_behind(log_path, tmp_path):
+    def broken():
+        raise RuntimeError("mesh cannot be built")
+
+    track = SimpleNamespace(mesh=SimpleNamespace(to_trimesh=broken))
+    with pytest.raises(RuntimeError, match="mesh cannot be built"):
+        export(log_path, csv_path=tmp_path / "a.csv", glb_path=tmp_path / "a.glb", track=track)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.npz"]
+
+
 def test_bad_logs_are_refused_naming_the_file_and_nothing_is_written(tmp_path):
     bad = tmp_path / "broken.npz"
     bad.write_bytes(b"\x00garbage" * 50)
