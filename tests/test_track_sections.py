@@ -127,7 +127,10 @@ def test_parametric_wall_shape(radius, speed, height):
     # concave: inclination grows (nearly) monotonically from the floor to 95-100 degrees
     assert ang[0] == pytest.approx(0.0, abs=1e-9)
     assert np.all(np.diff(ang) > -0.01)
-    assert math.radians(93) < ang[-1] < math.radians(100)
+    assert math.radians(90) < ang[-1] < math.radians(100)  # last 0.1-0.2 m chord
+    ctrl = parametric_marked_points(radius, speed, height)[18:20]  # Bezier end tangent
+    top = math.atan2(ctrl[1, 1] - ctrl[0, 1], ctrl[1, 0] - ctrl[0, 0])
+    assert math.radians(93) < top < math.radians(100)
     # the equilibrium roll at the design speed lies well below the top, and 20 % faster fits
     for v, top_frac in ((speed, 0.8), (1.2 * speed, 0.97)):
         u, y, z = equilibrium_point(sec, v, 1.0 / radius)
@@ -165,6 +168,12 @@ def test_curve_section_fits_marked_control_points():
     wall = sec[N_SIDE + N_FLOOR - 1:]
     assert wall[0] == pytest.approx([HALF_FLOOR, 0.0])
     np.testing.assert_allclose(wall[-1], m[19])  # Bezier end-point interpolation (L1.1)
-    # arc length proportional to w along the outer wall
-    d = np.linalg.norm(np.diff(wall, axis=0), axis=1) / np.diff(W[N_SIDE + N_FLOOR - 1:])
-    np.testing.assert_allclose(d, d.mean(), rtol=2e-3)
+    # parameter speed (arc length per w) along the outer half: 1 on the floor and at the
+    # start of the wall, then ramping smoothly (no jump between neighbouring intervals) to
+    # a constant over the wall's upper part
+    half = sec[N_SIDE:]
+    speed = np.linalg.norm(np.diff(half, axis=0), axis=1) / np.diff(W[N_SIDE:])
+    np.testing.assert_allclose(speed[:N_FLOOR - 1], 1.0, atol=1e-12)  # floor
+    assert abs(speed[N_FLOOR - 1] - 1.0) < 0.05  # first interval of the wall
+    assert np.max(np.abs(np.diff(speed))) < 1.6 * (speed.max() - 1.0) / N_FILLET  # smoothstep
+    np.testing.assert_allclose(speed[N_FLOOR + N_FILLET:], speed[-1], rtol=2e-3)

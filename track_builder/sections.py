@@ -17,7 +17,8 @@ inner side wall (top to foot): the frame is rotated so 1-4 is vertical and scale
 standard fillet and wall, points 5-8 the (flat) half floor up to the centre, and the outer
 side a Bezier curve with control points 8 (moved to the floor end, 0.625 m), 9 (put on the
 floor, so the wall leaves the floor tangentially) and 10-20 (20 = outer wall top), sampled
-by arc length over the fillet + wall index range (arc length proportional to w there).
+by arc length over the fillet + wall index range (parameter speed continuous at the floor
+end, see :func:`outer_wall_fractions`).
 The parametric generator produces the 20 points from the curve radius, design speed and
 wall height.
 """
@@ -103,16 +104,39 @@ def outer_control_points(marked_m: np.ndarray) -> np.ndarray:
     return ctrl
 
 
+def bezier_length(ctrl: np.ndarray, n: int = 4000) -> float:
+    """Arc length of a Bezier curve, m (fine polyline)."""
+    p = bezier(ctrl, np.linspace(0.0, 1.0, n))
+    return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
+
+
+def outer_wall_fractions(length: float) -> np.ndarray:
+    """Arc-length fractions (30,) of the outer wall's points over the fillet + wall indices.
+
+    The parameter speed |dP/dw| (m of arc per m of w) is 1 at the floor end, as on the
+    floor, and ramps up with a smoothstep over the fillet's index range to the constant V
+    that makes the points reach the top: so the speed is C1 across the floor-wall junction
+    and the wall above is sampled uniformly.
+    """
+    t = _W_SIDE[N_FLOOR:] - HALF_FLOOR
+    span, ramp = t[-1], FILLET_ARC
+
+    def ramp_integral(x: np.ndarray) -> np.ndarray:  # int_0^x S(y / ramp) dy
+        f = np.clip(x / ramp, 0.0, 1.0)
+        return ramp * (f**3 - 0.5 * f**4) + np.clip(x - ramp, 0.0, None)
+
+    v = max(1.0 + (length - span) / float(ramp_integral(np.array(span))), 0.2)
+    sigma = t + (v - 1.0) * ramp_integral(t)
+    return sigma / sigma[-1]
+
+
 def curve_section(marked_m: np.ndarray, direction: str) -> np.ndarray:
     """Section (80, 2) of a curve from normalized marked points (20, 2) (q, z), m.
 
     direction "left": the inner side is the left (+y) side, the outer wall on the right.
     """
     ctrl = outer_control_points(marked_m)
-    # arc length proportional to w over the fillet + wall index range: the section's speed
-    # |dP/dw| is constant along the outer wall (no kink in the surface's parametrization)
-    ww = _W_SIDE[N_FLOOR:]
-    wall = bezier_at_arclength(ctrl, (ww - HALF_FLOOR) / (ww[-1] - HALF_FLOOR))
+    wall = bezier_at_arclength(ctrl, outer_wall_fractions(bezier_length(ctrl)))
     outer = np.concatenate([_YZ_SIDE[:N_FLOOR], wall])
     if direction == "left":
         return _assemble(outer, _YZ_SIDE)
