@@ -72,9 +72,9 @@ def _track_builder_section_grid():
 
 
 @pytest.mark.parametrize("layout", ["bench", "track_builder"])
-def test_standard_section_within_a_fifth_of_a_millimetre(incline, layout):
+def test_standard_section_within_twenty_micrometres(incline, layout):
     # the brief asks ~0.5 mm; plain central differences give 0.51 mm on the track builder's
-    # layout (10 floor, 12 fillet, 18 wall points per side), the weighted stencils 0.13 mm
+    # layout (10 floor, 12 fillet, 18 wall points per side), the weighted stencils 0.005 mm
     if layout == "track_builder":
         incline = Surface(_track_builder_section_grid())
     rng = np.random.default_rng(0)
@@ -88,8 +88,8 @@ def test_standard_section_within_a_fifth_of_a_millimetre(incline, layout):
     e = incline.evaluate(s, w)
     y, z = _section_coords(e.point, SLOPE)
     err = standard_profile_distance(y, z)
-    assert err.max() < 0.2e-3
-    assert np.sqrt(np.mean(err**2)) < 0.03e-3
+    assert err.max() < 0.02e-3
+    assert np.sqrt(np.mean(err**2)) < 0.002e-3
     # lateral coordinate: on a straight u = w
     np.testing.assert_allclose(e.u, w, atol=1e-12)
 
@@ -109,6 +109,20 @@ def test_frame_orthonormal_and_normal_points_out_of_the_ice(incline):
     np.testing.assert_allclose(e.normal[2], [0.0, 1.0, 0.0], atol=1e-12)  # right wall
     d = np.array([np.cos(SLOPE), 0.0, -np.sin(SLOPE)])
     np.testing.assert_allclose(e.t_s, np.tile(d, (5, 1)), atol=1e-12)
+
+
+def test_curvature_across_the_section(incline):
+    """Normal curvature along w: 0 on floor and walls, 1/R = 8 1/m on the fillets (it is
+    what the closest-point Newton's Hessian sees)."""
+    arc = 0.5 * np.pi * FILLET_R
+    w = np.linspace(-1.29, 1.29, 5001)
+    e = incline.evaluate(np.full_like(w, 5.0), w)
+    a = np.abs(w)
+    fillet = (a > FLOOR_HALF + 1e-3) & (a < FLOOR_HALF + arc - 1e-3)
+    straight = (a < FLOOR_HALF - 1e-3) | (a > FLOOR_HALF + arc + 1e-3)
+    np.testing.assert_allclose(e.kappa_w[fillet], 1 / FILLET_R, rtol=0.05)
+    np.testing.assert_allclose(e.kappa_w[straight], 0.0, atol=1e-9)
+    np.testing.assert_allclose(e.kappa_s, 0.0, atol=1e-9)
 
 
 def _max_normal_jump(surf: Surface, n: int) -> float:

@@ -8,7 +8,8 @@ n = normalize(P_s x P_w) is continuous (a faceted mesh is not: its kinks make a 
 constraint jump). Local derivatives were chosen over a global C2 spline because a C2 spline
 rings over several cells next to a curvature jump (floor -> fillet -> wall); the weighted
 stencils keep the error local and pick the side of the jump the node's tangent belongs to
-(on the standard section: 0.13 mm worst instead of 0.51 mm with plain central differences).
+(on the standard section: 0.005 mm worst and the fillet's curvature within 3 %, against
+0.51 mm and curvature swinging between -3 and 16 1/m with plain central differences).
 
 With the grid's index convention (i = 0 at the top of the right wall, s forward) P_s x P_w
 points out of the ice: up on the floor, into the channel on the walls.
@@ -44,8 +45,9 @@ OUT_KAPPA_W = 19  # normal curvature along the w line, 1/m (the fillet seen from
 OUT_SIZE = 20
 
 # Newton evaluations allowed. 12 rather than 8: where a curve section's outer side leaves the
-# floor, the grid's parameter speed |P_w| jumps (1 -> 2.6 on the shipped tracks) and Newton
-# needs up to 9-11 evaluations there from a cold seed (measured: park_city, 20 000 points).
+# floor the grid's parameter speed |P_w| jumps (1 -> 2.6 on the shipped tracks), and from warm
+# starts 0.3 m behind and +-5 cm aside 24 of 20 000 park_city queries within 3 cm of the ice
+# needed 9-11 evaluations (none more).
 MAX_ITER = 12
 TOL = 1e-9  # m, Newton step length at which the closest point counts as converged
 FAR_GAP = 0.05  # m, gap along the normal from which a non-convex step shifts the Hessian
@@ -61,15 +63,47 @@ _C_LEFT, _C_CENTRAL, _C_RIGHT = 1.0 / 6.0, 2.0 / 3.0, 1.0 / 6.0
 _EPS_BETA = 1e-6  # 1/m^2: below this squared second difference a stencil counts as straight
 
 
+@njit(cache=True, fastmath=False, inline="always")
+def _d2_gap(geom, x, m, m2, col):
+    """Squared difference of the second divided differences of the points (geom[..., :3])
+    on the three-point windows starting at m and m2."""
+    acc = 0.0
+    for c in range(3):
+        g = 0.0
+        for q in range(2):
+            mm = m if q == 0 else m2
+            h0 = x[mm + 1] - x[mm]
+            h1 = x[mm + 2] - x[mm + 1]
+            d2 = ((geom[mm + 2, col, c] - geom[mm + 1, col, c]) / h1
+                  - (geom[mm + 1, col, c] - geom[mm, col, c]) / h0) / (h0 + h1)
+            g += d2 if q == 0 else -d2
+        acc += g * g
+    return acc
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _straddle(geom, x, m, col):
+    """Smoothness indicator of the window starting at m: how far its second difference is from
+    the closer of its neighbours' (large only for a window straddling a curvature jump)."""
+    last = x.shape[0] - 3  # last window start
+    if last == 0:
+        return 0.0
+    if m == 0:
+        return _d2_gap(geom, x, 0, 1, col)
+    if m == last:
+        return _d2_gap(geom, x, m, m - 1, col)
+    return min(_d2_gap(geom, x, m, m - 1, col), _d2_gap(geom, x, m, m + 1, col))
+
+
 @njit(cache=True, fastmath=False)
 def _node_derivatives_nb(f, x, geom, out, col_outer):
     """Node derivatives of f (n, m, C) along axis 0 at knots x (n,) into out (n, m, C).
 
     Each node blends the derivatives of the parabolas through its left, central and right
     three-point stencils (where they exist) with WENO-like weights c / (eps + beta)^2, beta
-    the squared second divided difference of geom (n, m, >= 3) (the x, y, z points) on that
-    stencil. Smooth data get the ideal fourth-order blend; next to a curvature jump (floor ->
-    fillet) the stencil that does not straddle the jump wins, so the cubic does not bulge.
+    the ``_straddle`` indicator of geom (n, m, >= 3) (the x, y, z points) on that stencil.
+    Smooth data get the ideal fourth-order blend; next to a curvature jump (floor -> fillet)
+    the stencils that do not straddle the jump win, so the cubic does not bulge.
     Exact for quadratics on any knots (every stencil is). ``col_outer`` picks the loop order
     that walks memory contiguously.
     """
@@ -88,11 +122,7 @@ def _node_derivatives_nb(f, x, geom, out, col_outer):
                 continue
             h0 = x[w0 + 1] - x[w0]
             h1 = x[w0 + 2] - x[w0 + 1]
-            beta = 0.0
-            for c in range(3):
-                d2 = ((geom[w0 + 2, col, c] - geom[w0 + 1, col, c]) / h1
-                      - (geom[w0 + 1, col, c] - geom[w0, col, c]) / h0) / (h0 + h1)
-                beta += d2 * d2
+            beta = _straddle(geom, x, w0, col)
             ideal = _C_LEFT if r == 0 else (_C_CENTRAL if r == 1 else _C_RIGHT)
             alpha = ideal / ((_EPS_BETA + beta) * (_EPS_BETA + beta))
             # parabola slope at node j: f[x0,x1] + f[x0,x1,x2] (2 x_j - x0 - x1)
