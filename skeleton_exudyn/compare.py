@@ -307,6 +307,6 @@ def print_comparison(c: dict[str, Any], file=None) -> None:
     if c["split_differences"]:
         print("\nsplit differences B - A [s]:", file=out)
         for name, d in c["split_differences"].items():
-            print(f"  {name:>12s}  {d:+.4f}", file=out)
+            print(f"  {name:>12s}  {d:+.5f}", file=out)
     for p in c.get("plots", []):
         print(f"plot: {p}", file=out)

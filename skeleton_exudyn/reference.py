@@ -429,11 +429,13 @@ class SledDAE:
         """Terms of 3.16 at (x, xd) with the multipliers ``lam`` of the current iterate."""
         mdl, e, ed = self.model, x[EP], xd[EP]
         normal = self.normal_forces(lam) if self.bilateral else None
-        fx, fxd = mdl.force_jacobians(x, xd, self.m_alpha, self.m_hs, normal)
-        f = mdl.generalized_forces(x, xd, self.m_alpha, self.m_hs, normal)
+        # one evaluation fills Q, dQ/dq, dQ/dqd and W (the buffers of SledModel.evaluate;
+        # generalized_forces / force_jacobians / friction_matrix would evaluate three times)
+        mdl.evaluate(x, xd, self.m_alpha, self.m_hs, normal)
+        f, fx, fxd = mdl._Q.copy(), mdl._dQq.copy(), mdl._dQqd.copy()
         w = np.zeros((N_COORDS, self.n_constraints))
         if self.bilateral:
-            w_fric = mdl.friction_matrix(x, xd)
+            w_fric = mdl._W.copy()
             f -= w_fric @ np.abs(normal)  # friction leaves f; it comes back as W lambda
             w[:, :4] = w_fric * np.where(lam[:4] >= 0.0, 1.0, -1.0)  # step 2: sign rule
             conv = np.empty(5)
