@@ -175,12 +175,19 @@ def _step_loop_nb(arrays, xs, warm, out, n_steps, ds):
     return total
 
 
-def run(n_sections: int = 15000) -> dict:
-    """Run the benchmark on a wavy standard-section grid of n_sections x 80; returns numbers."""
+def run(n_sections: int = 15000, track: str | None = None) -> dict:
+    """Run the benchmark on a wavy standard-section grid of n_sections x 80, or on the grid
+    of a built track (name or spec path); returns the numbers by name."""
     from track_builder.mesh import TrackMesh
 
-    res: dict = {"sections": n_sections, "points_per_section": 80}
-    grid = standard_grid(n_sections, ds=0.1, path=wavy_path())
+    if track is None:
+        grid = standard_grid(n_sections, ds=0.1, path=wavy_path())
+    else:
+        from track_builder.track import load_track
+
+        grid = load_track(track, progress=False).grid
+    res: dict = {"grid": track or "synthetic wavy", "sections": grid.n_sections,
+                 "points_per_section": grid.n_points}
     t0 = time.perf_counter()
     surf = Surface(grid)
     res["surface_build_s"] = time.perf_counter() - t0
@@ -245,9 +252,11 @@ def main(argv: list[str] | None = None) -> int:
                                  description="Benchmark the track surface queries.")
     ap.add_argument("--sections", type=int, default=15000,
                     help="sections in the grid (80 points each)")
+    ap.add_argument("--track", default=None,
+                    help="benchmark a built track's grid (shipped name or spec path) instead")
     ap.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     args = ap.parse_args(argv)
-    res = run(args.sections)
+    res = run(args.sections, args.track)
     if args.json:
         print(json.dumps(res))
     else:
