@@ -89,6 +89,13 @@ def test_nearest_centroid_matches_brute_force(mesh):
     # an invalid warm cell falls back to the global search
     far = mesh.nearest_centroid(x[:3], np.full((3, 2), -1))
     np.testing.assert_array_equal(far.raw[:, OUT_FACE], cold.raw[:3, OUT_FACE])
+    # a float warm start is (s, w), as for the smooth surface; NaN rows search globally
+    sw = np.column_stack([cold.s, cold.w])
+    sw[:4] = np.nan
+    by_sw = mesh.nearest_centroid(x, sw)
+    np.testing.assert_array_equal(by_sw.raw[:, OUT_FACE], cold.raw[:, OUT_FACE])
+    with pytest.raises(ValueError, match="warm"):
+        mesh.nearest_centroid(x, sw[:5])
     # signed distance along the facet normal (the thesis's C_k = r . n)
     r = x - cold.point
     np.testing.assert_allclose(cold.dist, np.einsum("ij,ij->i", r, cold.normal), atol=1e-15)

@@ -194,8 +194,9 @@ class TrackMesh:
     def nearest_centroid(self, points: np.ndarray, warm: np.ndarray | None = None) -> Closest:
         """Nearest triangle centroid to points (n, 3), m, and that triangle's frame.
 
-        warm : (n, 2) int cells (k, i) to search around (``cells_of`` the last result);
-        None -> exact global search (KD-tree).
+        warm : (n, 2) int cells (k, i) to search around (e.g. ``cells_of`` the last result),
+        or (n, 2) float (s, w), m, as the smooth surface's queries take (the cell holding
+        them; NaN rows search globally); None -> exact global search (KD-tree).
         ``Closest.point`` is the centroid, ``dist`` = (x - centroid) . normal, s, w, u are the
         centroid's grid parameters, beyond is False, iterations holds the search rounds;
         ``raw[:, OUT_FACE]`` the face index.
@@ -209,9 +210,19 @@ class TrackMesh:
             cell = f // 2
             cells = np.column_stack([cell // n_i, cell % n_i]).astype(np.int64)
         else:
-            cells = np.ascontiguousarray(warm, dtype=np.int64).reshape(-1, 2)
-            if cells.shape[0] != xs.shape[0]:
-                raise ValueError(f"warm must be ({xs.shape[0]}, 2), got {np.shape(warm)}")
+            warm = np.asarray(warm)
+            if warm.shape != (xs.shape[0], 2):
+                raise ValueError(f"warm must be ({xs.shape[0]}, 2), got {warm.shape}")
+            if np.issubdtype(warm.dtype, np.integer):
+                cells = np.ascontiguousarray(warm, dtype=np.int64)
+            else:
+                sw = np.asarray(warm, dtype=np.float64)
+                cells = np.column_stack([
+                    np.clip(np.searchsorted(self.s, sw[:, 0], side="right") - 1,
+                            0, len(self.s) - 2),
+                    np.clip(np.searchsorted(self.w, sw[:, 1], side="right") - 1, 0, n_i - 1),
+                ]).astype(np.int64)
+                cells[~np.all(np.isfinite(sw), axis=1)] = -1
         out = np.empty((xs.shape[0], OUT_SIZE))
         _centroid_batch_nb(self.arrays, xs, cells, out)
         return Closest.from_raw(out)
