@@ -58,6 +58,19 @@ N_SC = 10
 
 MODE_COMPLIANT, MODE_BILATERAL = 0, 1
 
+# layout of the flat work buffer of the fused kernel (offsets in float64)
+_SIZES = (("ROT", 9), ("GL", 12), ("P", 12), ("V", 12), ("N", 12), ("C", 12), ("T", 12),
+          ("L", 12), ("J", 96), ("S", 4 * N_SC), ("QOUT", 20), ("Q", 8), ("DQQ", 64),
+          ("DQQD", 64), ("NF", 4), ("DNQ", 32), ("DNQD", 32), ("W", 32))
+_OFF = {}
+_o = 0
+for _name, _n in _SIZES:
+    _OFF[_name] = _o
+    _o += _n
+WORK_SIZE = _o
+(O_ROT, O_GL, O_P, O_V, O_N, O_C, O_T, O_L, O_J, O_S, O_QOUT, O_Q, O_DQQ, O_DQQD, O_NF, O_DNQ,
+ O_DNQD, O_W) = (_OFF[name] for name, _ in _SIZES)
+
 
 # ---------------------------------------------------------------- scalar laws (C1)
 
@@ -129,7 +142,7 @@ _KERNELS: dict = {}
 
 
 def kinematics_kernel(query):
-    """The contact kinematics kernel compiled for one surface query kernel.
+    """The fused kinematics + forces kernel compiled for one surface query kernel.
 
     The query is bound at compile time (passed as an argument, numba would type it again on
     every call, about 7 us). One kernel per query function, built once per process.
@@ -249,7 +262,34 @@ def _kinematics_factory(query):
             S[k, S_ITER] = it
             S[k, S_PEN_RATE] = -vn
 
-    return contact_kinematics_nb
+    @njit(cache=True)
+    def evaluate_fused_nb(arrays, q, qd, prm, ctl, lam, work, warm):
+        """One call for the hot path: ctl = (m_alpha, m_hs, mode, want_jac, do_kin,
+        do_forces); every output lands in views of the flat ``work`` buffer (WORK_* layout),
+        so the Python side passes 8 arguments instead of 30."""
+        rot = work[O_ROT:O_ROT + 9].reshape((3, 3))
+        gl = work[O_GL:O_GL + 12].reshape((3, 4))
+        P = work[O_P:O_P + 12].reshape((4, 3))
+        V = work[O_V:O_V + 12].reshape((4, 3))
+        Nn = work[O_N:O_N + 12].reshape((4, 3))
+        Cc = work[O_C:O_C + 12].reshape((4, 3))
+        T = work[O_T:O_T + 12].reshape((4, 3))
+        L = work[O_L:O_L + 12].reshape((4, 3))
+        J = work[O_J:O_J + 96].reshape((4, 3, 8))
+        S = work[O_S:O_S + 4 * N_SC].reshape((4, N_SC))
+        qout = work[O_QOUT:O_QOUT + 20]
+        if ctl[4] > 0.5:
+            contact_kinematics_nb(arrays, q, qd, prm, warm, rot, gl, P, V, Nn, Cc, T, L, J, S,
+                                  qout)
+        if ctl[5] > 0.5:
+            forces_nb(q, qd, prm, ctl[0], ctl[1], lam, int(ctl[2]), rot, gl, V, Nn, T, L, J, S,
+                      work[O_Q:O_Q + 8], work[O_DQQ:O_DQQ + 64].reshape((8, 8)),
+                      work[O_DQQD:O_DQQD + 64].reshape((8, 8)), work[O_NF:O_NF + 4],
+                      work[O_DNQ:O_DNQ + 32].reshape((4, 8)),
+                      work[O_DNQD:O_DNQD + 32].reshape((4, 8)),
+                      work[O_W:O_W + 32].reshape((8, 4)), ctl[3] > 0.5)
+
+    return evaluate_fused_nb
 
 
 @njit(cache=True)
@@ -526,18 +566,27 @@ class SledModel:
         self.query, self.arrays = surface_kernel(mesh if surface_mode == "centroid"
                                                  and mesh is not None else surface,
                                                  surface_mode)
-        self._kinematics = kinematics_kernel(self.query)
+        self._kernel = kinematics_kernel(self.query)
         self.warm = np.zeros((4, 2))
         self._cm_warm = np.zeros(2)
-        # work buffers (no allocation in the hot path)
-        self._rot, self._gl = np.zeros((3, 3)), np.zeros((3, 4))
-        self._P, self._V, self._N = np.zeros((4, 3)), np.zeros((4, 3)), np.zeros((4, 3))
-        self._C, self._T, self._L = np.zeros((4, 3)), np.zeros((4, 3)), np.zeros((4, 3))
-        self._J, self._S = np.zeros((4, 3, 8)), np.zeros((4, N_SC))
-        self._qout = np.zeros(20)
-        self._Q, self._dQq, self._dQqd = np.zeros(8), np.zeros((8, 8)), np.zeros((8, 8))
-        self._Nf, self._dNq, self._dNqd = np.zeros(4), np.zeros((4, 8)), np.zeros((4, 8))
-        self._W = np.zeros((8, 4))
+        # work buffers (no allocation in the hot path): named views of one flat array
+        self._work = np.zeros(WORK_SIZE)
+        wk = self._work
+
+        def view(name: str, shape: tuple[int, ...]) -> np.ndarray:
+            o = _OFF[name]
+            return wk[o:o + int(np.prod(shape))].reshape(shape)
+
+        self._rot, self._gl = view("ROT", (3, 3)), view("GL", (3, 4))
+        self._P, self._V, self._N = view("P", (4, 3)), view("V", (4, 3)), view("N", (4, 3))
+        self._C, self._T, self._L = view("C", (4, 3)), view("T", (4, 3)), view("L", (4, 3))
+        self._J, self._S = view("J", (4, 3, 8)), view("S", (4, N_SC))
+        self._qout = view("QOUT", (20,))
+        self._Q, self._dQq = view("Q", (8,)), view("DQQ", (8, 8))
+        self._dQqd, self._Nf = view("DQQD", (8, 8)), view("NF", (4,))
+        self._dNq, self._dNqd = view("DNQ", (4, 8)), view("DNQD", (4, 8))
+        self._W = view("W", (8, 4))
+        self._ctl = np.zeros(6)
         self._Cq = np.zeros((4, 8))
         self._kin_key: bytes | None = None
         self._force_key: tuple | None = None
@@ -570,9 +619,9 @@ class SledModel:
         key = q.tobytes() + qd.tobytes()
         if key == self._kin_key:
             return
-        self._kinematics(self.arrays, q, qd, self.prm, self.warm, self._rot, self._gl, self._P,
-                         self._V, self._N, self._C, self._T, self._L, self._J, self._S,
-                         self._qout)
+        ctl = self._ctl
+        ctl[4], ctl[5] = 1.0, 0.0
+        self._kernel(self.arrays, q, qd, self.prm, ctl, _ZERO4, self._work, self.warm)
         self._kin_key = key
         self._force_key = None
         self.kin_evaluations += 1
@@ -583,15 +632,19 @@ class SledModel:
         """Evaluate kinematics and forces into the internal buffers (cached on inputs)."""
         q = np.ascontiguousarray(q, dtype=np.float64)
         qd = np.ascontiguousarray(qd, dtype=np.float64)
-        self._kin(q, qd)
         lam_arr = _ZERO4 if lam is None else np.ascontiguousarray(lam, dtype=np.float64)
+        kin_key = q.tobytes() + qd.tobytes()
         key = (m_alpha, m_hs, lam_arr.tobytes(), want_jac)
-        if key == self._force_key:
+        do_kin = kin_key != self._kin_key
+        if not do_kin and key == self._force_key:
             return
-        forces_nb(q, qd, self.prm, float(m_alpha), float(m_hs), lam_arr, self.mode, self._rot,
-                  self._gl, self._V, self._N, self._T, self._L, self._J, self._S, self._Q,
-                  self._dQq, self._dQqd, self._Nf, self._dNq, self._dNqd, self._W,
-                  bool(want_jac))
+        ctl = self._ctl
+        ctl[0], ctl[1], ctl[2] = m_alpha, m_hs, self.mode
+        ctl[3], ctl[4], ctl[5] = float(want_jac), float(do_kin), 1.0
+        self._kernel(self.arrays, q, qd, self.prm, ctl, lam_arr, self._work, self.warm)
+        if do_kin:
+            self._kin_key = kin_key
+            self.kin_evaluations += 1
         self._force_key = key
 
     def contacts(self, q: np.ndarray, qd: np.ndarray) -> Contacts:
@@ -807,6 +860,18 @@ def initial_state(model: SledModel, surface, start) -> tuple[np.ndarray, np.ndar
     qd -= np.linalg.pinv(a) @ (a @ qd)
     model._kin_key = None
     return q, qd
+
+
+def lateral_at_bank(surface, s: float, bank: float, side: str = "right") -> float:
+    """Lateral u (m) on the ``side`` wall at station s where the surface normal is tilted by
+    ``bank`` rad from vertical (e.g. the equilibrium atan(v^2 / (g R)) of a curve)."""
+    if side not in ("left", "right"):
+        raise ValueError(f"side must be 'left' or 'right', got {side!r}")
+    w = (np.linspace(surface.w_min, 0.0, 2000) if side == "right"
+         else np.linspace(0.0, surface.w_max, 2000))
+    ev = surface.evaluate(np.full_like(w, s), w)
+    tilt = np.arccos(np.clip(ev.normal[:, 2], -1.0, 1.0))
+    return float(ev.u[np.argmin(np.abs(tilt - bank))])
 
 
 def _w_of_u(surface, s: float, u: float) -> float:

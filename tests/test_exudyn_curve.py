@@ -8,6 +8,7 @@ import pytest
 from skeleton_exudyn.exudyn_backend import ExudynStepper
 from skeleton_exudyn.kinematics import rotation
 from skeleton_exudyn.params import G, SledParams
+from skeleton_exudyn.physics import lateral_at_bank
 from skeleton_exudyn.scene import SolverSpec, StartSpec
 
 track_mod = pytest.importorskip("track_builder.track")
@@ -19,14 +20,6 @@ STATION = 150.0  # m, inside the arc (101.6 .. 261.6 m)
 @pytest.fixture(scope="module")
 def surface():
     return track_mod.load_track("banked_curve").surface
-
-
-def _lateral_at_roll(surface, s: float, roll: float) -> float:
-    """Lateral u (m) on the outer (right) wall where the surface normal is tilted by roll."""
-    w = np.linspace(surface.w_min, 0.0, 2000)
-    ev = surface.evaluate(np.full_like(w, s), w)
-    tilt = np.arccos(np.clip(ev.normal[:, 2], -1.0, 1.0))
-    return float(ev.u[np.argmin(np.abs(tilt - roll))])
 
 
 def _circle_radius(xy: np.ndarray) -> float:
@@ -49,7 +42,7 @@ def test_settled_roll_and_normal_load_in_the_banked_arc(surface, contact, speed)
     params = SledParams(toe_per_alpha=0.0)
     roll_eq = np.arctan(speed**2 / (G * RADIUS))
     start = StartSpec(station=STATION, speed=speed,
-                      lateral=_lateral_at_roll(surface, STATION, roll_eq))
+                      lateral=lateral_at_bank(surface, STATION, roll_eq))
     st = ExudynStepper(surface, params, start, SolverSpec(contact=contact))
     st.reset()
     rows = [st.step(0.0, 0.0) for _ in range(250)]

@@ -1,0 +1,302 @@
+"""``skeleton bench``: per-step cost, Newton iterations and realtime factor of the backends.
+
+Cases: a straight (straight_incline), a curve (banked_curve, started in its arc at the
+equilibrium wall height for 25 m/s) and the Park City start (35 m, 40 km/h), each with the
+compliant and the bilateral runner contact; plus the floor: the same Exudyn system with user
+functions that only return constant arrays (Exudyn's own cost per step, which the model
+cannot go below). A shipped track that is missing is replaced by a synthetic straight
+channel, and the output says so.
+
+Realtime factor = simulated time / wall time of ``step()`` (solver plus diagnostics).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import PhysicsError
+from .params import G, SledParams
+from .scene import SolverSpec, StartSpec
+
+CURVE_SPEED = 25.0
+CURVE_STATION = 150.0  # m, inside the banked_curve arc
+
+
+@dataclass
+class Case:
+    name: str
+    surface: object
+    start: StartSpec
+    note: str = ""
+
+
+def _synthetic_straight():
+    """A 10 % straight channel (floor, fillets, walls) when no shipped track can be built."""
+    from track_builder.grid import SectionGrid
+    from track_builder.surface import Surface
+
+    th = np.arctan(0.1)
+    s = np.arange(0.0, 800.0, 0.5)
+    w = np.linspace(-1.4, 1.4, 80)
+    aw = np.abs(w)
+    up = np.where(aw > 0.7, (aw - 0.7) ** 2 * 2.0, 0.0)
+    t = np.array([np.cos(th), 0.0, -np.sin(th)])
+    n0 = np.array([np.sin(th), 0.0, np.cos(th)])
+    pts = s[:, None, None] * t + w[None, :, None] * np.array([0, 1.0, 0]) + up[None, :, None] * n0
+    grid = SectionGrid(s=s, w=w, points=pts, u=np.tile(w, (len(s), 1)),
+                       segment=np.zeros(len(s), dtype=np.int64))
+    return Surface(grid)
+
+
+def _cases() -> list[Case]:
+    from .physics import lateral_at_bank
+
+    try:
+        from track_builder.track import load_track
+    except ImportError:  # pragma: no cover - the track builder is part of the package
+        load_track = None
+    out: list[Case] = []
+    specs = [("straight", "straight_incline", StartSpec()),
+             ("curve", "banked_curve", None),
+             ("park_city_start", "park_city", StartSpec())]
+    for label, track, start in specs:
+        try:
+            if load_track is None:
+                raise ImportError("track_builder.track missing")
+            surface = load_track(track).surface
+            note = f"track {track}"
+        except Exception as exc:  # noqa: BLE001 - any failure to build: fall back, say so
+            surface = _synthetic_straight()
+            note = f"track {track} not available ({type(exc).__name__}): synthetic straight"
+            start = start or StartSpec()
+        if start is None:
+            bank = np.arctan(CURVE_SPEED**2 / (G * 25.0))
+            start = StartSpec(station=CURVE_STATION, speed=CURVE_SPEED,
+                              lateral=lateral_at_bank(surface, CURVE_STATION, bank))
+        out.append(Case(label, surface, start, note))
+    return out
+
+
+def _params(contact: str) -> SledParams:
+    # with bilateral contacts the runner-toe coupling drives alpha away in curves (the four
+    # constraints fix alpha, the toe then steers): bench it as the thesis does, without toe
+    return SledParams() if contact == "compliant" else SledParams(toe_per_alpha=0.0)
+
+
+def _stepper(backend: str, case: Case, contact: str, solver: SolverSpec | None = None):
+    solver = solver or SolverSpec(contact=contact)
+    if backend == "exudyn":
+        from .exudyn_backend import ExudynStepper as cls
+    else:
+        from .reference import ReferenceStepper as cls
+    return cls(case.surface, _params(contact), case.start, solver)
+
+
+def _measure(stepper, steps: int, progress=None) -> dict:
+    """Run ``steps`` steps; per-step numbers (the first 5 steps warm caches, not counted)."""
+    stepper.reset()
+    for _ in range(5):
+        stepper.step(0.0, 0.0)
+    walls, solves, iters = [], [], []
+    stop = None
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        try:
+            _, diag = stepper.step(0.0, 0.0)
+        except PhysicsError as exc:
+            stop = exc.reason
+            break
+        walls.append(time.perf_counter() - t0)
+        solves.append(diag.step_wall)
+        iters.append(diag.iterations)
+        if progress is not None:
+            progress.update(1)
+    n = len(walls)
+    if n == 0:
+        return {"steps": 0, "stop_reason": stop}
+    wall = float(np.sum(walls))
+    return {"steps": n, "us_per_step": 1e6 * wall / n,
+            "solver_us_per_step": 1e6 * float(np.mean(solves)),
+            "median_us_per_step": 1e6 * float(np.median(walls)),
+            "iterations_per_step": float(np.mean(iters)),
+            "realtime_factor": n * stepper.dt / wall, "stop_reason": stop}
+
+
+def _floor(case: Case, contact: str, steps: int) -> dict:
+    """The same Exudyn system with constant user functions: Exudyn's own cost per step."""
+    from .exudyn_backend import ExudynStepper
+
+    class ConstantStepper(ExudynStepper):
+        def reset(self):
+            out = super().reset()
+            m = self.model
+            self._q0 = np.concatenate([out[0].pos, out[0].quat, [out[0].alpha]])
+            m.evaluate(self._q0, np.zeros(8), 0.0, 0.0, self._lam if self.bilateral else None)
+            self._fq = m._Q.copy()
+            self._fj = np.zeros((8, 8))
+            self._c0 = np.zeros(4)
+            self._cj = m.constraint(self._q0)[1]
+            return out
+
+        def _force_uf(self, mbs, t, item, q, q_t):
+            return self._fq
+
+        def _force_jac_uf(self, mbs, t, item, q, q_t, f_ode2, f_ode2_t):
+            return self._fj
+
+        def _constraint_uf(self, mbs, t, item, q, q_t, velocity_level):
+            return self._c0
+
+        def _constraint_jac_uf(self, mbs, t, item, q, q_t, velocity_level):
+            return self._cj
+
+    st = ConstantStepper(case.surface, _params(contact), case.start, SolverSpec(contact=contact))
+    st._fq = np.zeros(8)
+    st._fj = np.zeros((8, 8))
+    st._c0 = np.zeros(4)
+    st._cj = np.zeros((4, 8))
+    st.reset()
+    solves = []
+    sol = st.solver_obj
+    for _ in range(steps):
+        it = sol.it
+        it.startTime = st._t
+        it.endTime = st._t + st.dt
+        t0 = time.perf_counter()
+        sol.SolveSteps(st.mbs, st.settings)
+        solves.append(time.perf_counter() - t0)
+        st._t += st.dt
+    return {"steps": steps, "solver_us_per_step": 1e6 * float(np.mean(solves[5:]))}
+
+
+def _profile(case: Case, contact: str) -> dict:
+    """Where a step's time goes: model evaluations per step and the cost of one."""
+    st = _stepper("exudyn", case, contact)
+    st.reset()
+    m = st.model
+    n0 = m.kin_evaluations
+    for _ in range(50):
+        st.step(0.0, 0.0)
+    per_step = (m.kin_evaluations - n0) / 50
+    q, qd = st._coordinates()
+    reps = 2000
+    t0 = time.perf_counter()
+    for i in range(reps):
+        qd[0] += 1e-12 * (1 if i % 2 else -1)  # a new state each call: no cache hit
+        m.evaluate(q, qd, 0.0, 0.0, st._lam if st.bilateral else None)
+    evaluate_us = 1e6 * (time.perf_counter() - t0) / reps
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        m.cm_query(q)
+    query_us = 1e6 * (time.perf_counter() - t0) / reps
+    return {"model_evaluations_per_step": per_step, "evaluate_us": evaluate_us,
+            "cm_query_us": query_us}
+
+
+def _friction_lambda(case: Case, steps: int) -> dict:
+    """Bilateral friction with last step's multipliers vs the current Newton iterate."""
+    out = {}
+    for mode in ("last_step", "iterate"):
+        st = _stepper("exudyn", case, "bilateral",
+                      SolverSpec(contact="bilateral", friction_lambda=mode))
+        st.reset()
+        iters, lam = [], []
+        s = None
+        try:
+            for _ in range(steps):
+                s, d = st.step(0.0, 0.0)
+                iters.append(d.iterations)
+                lam.append(d.lam)
+        except PhysicsError as exc:
+            out[mode] = {"stop_reason": exc.reason}
+            continue
+        out[mode] = {"speed": float(np.linalg.norm(s.vel)), "pos": s.pos.tolist(),
+                     "iterations_per_step": float(np.mean(iters)), "lam": np.array(lam)}
+    if all("lam" in v for v in out.values()):
+        a, b = out["last_step"], out["iterate"]
+        out["speed_difference"] = abs(a["speed"] - b["speed"])
+        out["position_difference"] = float(np.linalg.norm(np.subtract(a["pos"], b["pos"])))
+        out["max_normal_force_difference"] = float(np.max(np.abs(a["lam"] - b["lam"])))
+    for v in out.values():
+        if isinstance(v, dict):
+            v.pop("lam", None)
+    return out
+
+
+def run_bench(steps: int = 500, backend: str = "exudyn", quiet: bool = False) -> dict:
+    """All bench numbers as one dict (see the module docstring)."""
+    from tqdm import tqdm
+
+    backends = ["exudyn", "reference"] if backend == "both" else [backend]
+    cases = _cases()
+    contacts = ("compliant", "bilateral")
+    total = len(backends) * len(cases) * len(contacts) * steps
+    result: dict = {"dt": SolverSpec().dt, "steps": steps, "cases": {}, "notes": {}}
+    with tqdm(total=total, file=sys.stderr, disable=quiet, desc="bench") as bar:
+        for case in cases:
+            result["notes"][case.name] = case.note
+            for contact in contacts:
+                for be in backends:
+                    key = f"{case.name}/{contact}/{be}"
+                    try:
+                        st = _stepper(be, case, contact)
+                    except ImportError as exc:
+                        result["cases"][key] = {"error": f"backend not available: {exc}"}
+                        continue
+                    result["cases"][key] = _measure(st, steps, bar)
+                if "exudyn" in backends:
+                    result["cases"][f"{case.name}/{contact}/exudyn_floor"] = _floor(
+                        case, contact, min(steps, 300))
+        if "exudyn" in backends:
+            result["profile"] = {f"{c.name}/{k}": _profile(c, k) for c in cases[:2]
+                                 for k in contacts}
+            result["friction_lambda"] = {c.name: _friction_lambda(c, min(steps, 500))
+                                         for c in cases[:2]}
+    return result
+
+
+def _print_table(res: dict) -> None:
+    print(f"dt = {res['dt']} s, {res['steps']} steps per case")
+    for name, note in res["notes"].items():
+        print(f"  {name}: {note}")
+    print(f"{'case':44s} {'us/step':>9s} {'solver us':>10s} {'iter/step':>9s} {'RTF':>7s}")
+    for key, r in res["cases"].items():
+        if "error" in r:
+            print(f"{key:44s} {r['error']}")
+            continue
+        us = r.get("us_per_step", float("nan"))
+        rtf = r.get("realtime_factor", float("nan"))
+        it = r.get("iterations_per_step", float("nan"))
+        stop = f"  (stopped: {r['stop_reason']})" if r.get("stop_reason") else ""
+        print(f"{key:44s} {us:9.1f} {r['solver_us_per_step']:10.1f} {it:9.2f} {rtf:7.1f}{stop}")
+    for key, p in res.get("profile", {}).items():
+        print(f"profile {key}: {p['model_evaluations_per_step']:.1f} model evaluations/step, "
+              f"{p['evaluate_us']:.1f} us each, CM query {p['cm_query_us']:.1f} us")
+    for key, f in res.get("friction_lambda", {}).items():
+        if "speed_difference" in f:
+            print(f"friction lambda {key}: last_step {f['last_step']['iterations_per_step']:.2f}"
+                  f" it/step, iterate {f['iterate']['iterations_per_step']:.2f} it/step; "
+                  f"speed differs {f['speed_difference']:.2e} m/s, position "
+                  f"{f['position_difference']:.2e} m, normal force up to "
+                  f"{f['max_normal_force_difference']:.2e} N")
+        else:
+            print(f"friction lambda {key}: {f}")
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Entry point of ``skeleton bench``."""
+    if args.steps < 10:
+        print("skeleton bench: --steps must be >= 10", file=sys.stderr)
+        return 2
+    res = run_bench(args.steps, args.backend, quiet=False)
+    if args.json:
+        print(json.dumps(res))
+    else:
+        _print_table(res)
+    return 0
