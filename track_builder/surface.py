@@ -54,7 +54,7 @@ FAR_GAP = 0.05  # m, gap along the normal from which a non-convex step shifts th
 
 
 # ---------------------------------------------------------------------------------------------
-# construction (vectorized numpy)
+# construction: node derivative tables (numba loops, no large temporaries)
 
 
 # Ideal weights of the left, central and right three-point stencils: on uniform knots their
