@@ -194,6 +194,8 @@ class GeneralizedAlpha:
         self.x = self.xd = self.xdd = np.zeros(self.n)
         self.lam = np.zeros(self.m)
         self.residuals: list[float] = []  # scaled residual of each iterate of the last step
+        # (force rows, constraint rows, their sizes) of the last iterate: where a residual sits
+        self.last_rows: tuple[np.ndarray, np.ndarray, float, float] | None = None
 
     # -- constraint corrections (step 3) ------------------------------------------------
     def project_positions(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:

@@ -268,3 +268,36 @@ def test_newton_stops_at_k_max():
     integ.initialize(0.0, *Pendulum().start(1.0))
     with pytest.raises(SolverFailure, match="1 iterations"):
         integ.step()
+
+
+class NoisyPendulum(Pendulum):
+    """The pendulum with a deterministic force noise of relative size ``noise`` that changes
+    with the last bits of the position, like the closest-point noise of the sled's surface."""
+
+    def __init__(self, noise: float) -> None:
+        super().__init__()
+        self.noise = noise
+
+    def evaluate(self, t, x, xd, lam):
+        ev = super().evaluate(t, x, xd, lam)
+        bits = np.frombuffer(np.ascontiguousarray(x).tobytes(), dtype=np.uint64)
+        jitter = ((bits * np.uint64(2654435761)) % np.uint64(2001)).astype(float) / 1000 - 1
+        ev.force = ev.force + self.noise * self.mass * G * jitter
+        return ev
+
+
+def test_noise_floor_is_accepted_and_reported():
+    integ = GeneralizedAlpha(NoisyPendulum(1e-10), 0.01, 0.0)
+    integ.initialize(0.0, *Pendulum().start(0.5))
+    reports = [integ.step()[0] for _ in range(50)]
+    assert any(r.at_floor for r in reports)
+    assert all(r.residual <= 1e-6 for r in reports)
+    assert all(r.at_floor == (r.residual > 1e-12) for r in reports)
+
+
+def test_noise_above_the_floor_fails():
+    integ = GeneralizedAlpha(NoisyPendulum(1e-4), 0.01, 0.0)
+    integ.initialize(0.0, *Pendulum().start(0.5))
+    with pytest.raises(SolverFailure, match="did not converge"):
+        for _ in range(50):
+            integ.step()
