@@ -206,20 +206,14 @@ class ExudynStepper:
 
     def _constraint_jac_uf(self, mbs, t, item, q, q_t, velocity_level):
         self._q[:] = q
-        _, cq = self.model.constraint_fast(self._q)
-        self._cq[:] = cq
-        return self._cq
+        return self.model.constraint_fast(self._q)[1]
 
     # -- state ---------------------------------------------------------------
     def _coordinates(self) -> tuple[np.ndarray, np.ndarray]:
-        mbs, exu = self.mbs, self.exu
-        q = np.empty(8)
-        qd = np.empty(8)
-        q[:7] = mbs.GetNodeOutput(self.n_rb, exu.OutputVariableType.Coordinates)
-        q[:7] += self._ref[:7]
-        q[7] = np.ravel(mbs.GetNodeOutput(self.n_al, exu.OutputVariableType.Coordinates))[0]
-        qd[:7] = mbs.GetNodeOutput(self.n_rb, exu.OutputVariableType.Coordinates_t)
-        qd[7] = np.ravel(mbs.GetNodeOutput(self.n_al, exu.OutputVariableType.Coordinates_t))[0]
+        sd = self.mbs.systemData
+        q = np.array(sd.GetODE2Coordinates())  # rigid body (7) then alpha (1): node order
+        q += self._ref
+        qd = np.array(sd.GetODE2Coordinates_t())
         return q, qd
 
     def _state(self, q: np.ndarray, qd: np.ndarray) -> SledState:
@@ -248,7 +242,7 @@ class ExudynStepper:
         return diag
 
     def _check(self, q, qd, beyond, cm, diag) -> None:
-        total = float(q.sum() + qd.sum() + diag.lam.sum() + diag.energy)
+        total = float(q @ q + qd @ qd + diag.lam @ diag.lam + diag.energy)
         if not math.isfinite(total):
             raise NonFiniteState("state or normal forces not finite", self._t, diag.s)
         if beyond.any():

@@ -61,7 +61,7 @@ MODE_COMPLIANT, MODE_BILATERAL = 0, 1
 # layout of the flat work buffer of the fused kernel (offsets in float64)
 _SIZES = (("ROT", 9), ("GL", 12), ("P", 12), ("V", 12), ("N", 12), ("C", 12), ("T", 12),
           ("L", 12), ("J", 96), ("S", 4 * N_SC), ("QOUT", 20), ("Q", 8), ("DQQ", 64),
-          ("DQQD", 64), ("NF", 4), ("DNQ", 32), ("DNQD", 32), ("W", 32))
+          ("DQQD", 64), ("NF", 4), ("DNQ", 32), ("DNQD", 32), ("W", 32), ("CQ", 32))
 _OFF = {}
 _o = 0
 for _name, _n in _SIZES:
@@ -69,7 +69,7 @@ for _name, _n in _SIZES:
     _o += _n
 WORK_SIZE = _o
 (O_ROT, O_GL, O_P, O_V, O_N, O_C, O_T, O_L, O_J, O_S, O_QOUT, O_Q, O_DQQ, O_DQQD, O_NF, O_DNQ,
- O_DNQD, O_W) = (_OFF[name] for name, _ in _SIZES)
+ O_DNQD, O_W, O_CQ) = (_OFF[name] for name, _ in _SIZES)
 
 
 # ---------------------------------------------------------------- scalar laws (C1)
@@ -155,7 +155,8 @@ def kinematics_kernel(query):
 
 def _kinematics_factory(query):
     @njit(cache=True)
-    def contact_kinematics_nb(arrays, q, qd, prm, warm, rot, gl, P, V, Nn, Cc, T, L, J, S, qout):
+    def contact_kinematics_nb(arrays, q, qd, prm, warm, rot, gl, P, V, Nn, Cc, T, L, J, S, qout,
+                              Cq):
         """Positions, velocities, Jacobians and surface frames of the four runner ends.
 
         query(arrays, x0, x1, x2, s0, w0, out) -> int is the surface's closest-point kernel;
@@ -261,6 +262,8 @@ def _kinematics_factory(query):
             S[k, S_VLAT] = vlat
             S[k, S_ITER] = it
             S[k, S_PEN_RATE] = -vn
+            for j in range(8):
+                Cq[k, j] = Nn[k, 0] * J[k, 0, j] + Nn[k, 1] * J[k, 1, j] + Nn[k, 2] * J[k, 2, j]
 
     @njit(cache=True)
     def evaluate_fused_nb(arrays, q, qd, prm, ctl, lam, work, warm):
@@ -280,7 +283,7 @@ def _kinematics_factory(query):
         qout = work[O_QOUT:O_QOUT + 20]
         if ctl[4] > 0.5:
             contact_kinematics_nb(arrays, q, qd, prm, warm, rot, gl, P, V, Nn, Cc, T, L, J, S,
-                                  qout)
+                                  qout, work[O_CQ:O_CQ + 32].reshape((4, 8)))
         if ctl[5] > 0.5:
             forces_nb(q, qd, prm, ctl[0], ctl[1], lam, int(ctl[2]), rot, gl, V, Nn, T, L, J, S,
                       work[O_Q:O_Q + 8], work[O_DQQ:O_DQQ + 64].reshape((8, 8)),
@@ -585,9 +588,8 @@ class SledModel:
         self._Q, self._dQq = view("Q", (8,)), view("DQQ", (8, 8))
         self._dQqd, self._Nf = view("DQQD", (8, 8)), view("NF", (4,))
         self._dNq, self._dNqd = view("DNQ", (4, 8)), view("DNQD", (4, 8))
-        self._W = view("W", (8, 4))
+        self._W, self._Cq = view("W", (8, 4)), view("CQ", (4, 8))
         self._ctl = np.zeros(6)
-        self._Cq = np.zeros((4, 8))
         self._kin_key: bytes | None = None
         self._force_key: tuple | None = None
         self.kin_evaluations = 0
@@ -664,7 +666,6 @@ class SledModel:
         """Gaps C (4,) in m and their gradient C_q (4, 8) = n_k^T J_k."""
         q = np.ascontiguousarray(q, dtype=np.float64)
         self._kin(q, _ZERO8 if self._kin_key is None else self._cached_qd(q))
-        np.einsum("ki,kij->kj", self._N, self._J, out=self._Cq)
         return self._S[:, S_DIST].copy(), self._Cq.copy()
 
     def _cached_qd(self, q: np.ndarray) -> np.ndarray:
@@ -677,7 +678,6 @@ class SledModel:
     def constraint_fast(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """As :meth:`constraint`, returning the internal buffers (valid until the next call)."""
         self._kin(q, self._cached_qd(q))
-        np.einsum("ki,kij->kj", self._N, self._J, out=self._Cq)
         return self._S[:, S_DIST], self._Cq
 
     def constraint_gamma(self, q: np.ndarray, qd: np.ndarray, h: float = 1e-6) -> np.ndarray:
