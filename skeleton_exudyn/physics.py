@@ -832,7 +832,11 @@ def initial_state(model: SledModel, surface, start) -> tuple[np.ndarray, np.ndar
     rot = np.column_stack([xb, yb, n])
     q = np.zeros(8)
     q[3:7] = from_matrix(rot)
-    target = static_gap(model, n, start.speed, float(out[18]))
+    # normal curvature of the path along s from the smooth surface (the centroid lookup's
+    # record holds a face index in that slot)
+    kappa = (float(np.asarray(evaluate(np.array([out[12]]), np.array([out[13]])).kappa_s)[0])
+             if evaluate is not None else 0.0)
+    target = static_gap(model, n, start.speed, kappa)
     q[:3] = c + n * (model.params.c - target)
     model.reset_warm(q)
     model._cm_warm[:] = out[12], out[13]
