@@ -175,6 +175,32 @@ def _floor(case: Case, contact: str, steps: int) -> dict:
     return {"steps": steps, "solver_us_per_step": 1e6 * float(np.mean(solves[5:]))}
 
 
+def _solve_dynamic(case: Case, contact: str, steps: int) -> dict:
+    """The alternative to one SolveSteps per step: one SolveDynamic over all steps with the
+    inputs read in a pre-step function (no per-step diagnostics; what stepping from Python
+    costs on top is the difference to the stepper's solver time)."""
+    import exudyn as exu
+
+    st = _stepper("exudyn", case, contact)
+    st.reset()
+    calls = [0]
+
+    def pre_step(mbs, t):
+        st._m_alpha, st._m_hs = 0.0, 0.0  # where a live input would be read
+        calls[0] += 1
+        return True
+
+    st.mbs.SetPreStepUserFunction(pre_step)
+    ti = st.settings.timeIntegration
+    ti.numberOfSteps = steps
+    ti.endTime = steps * st.dt
+    t0 = time.perf_counter()
+    exu.SolveDynamic(st.mbs, st.settings, solverType=exu.DynamicSolverType.GeneralizedAlpha)
+    wall = time.perf_counter() - t0
+    return {"steps": calls[0], "solver_us_per_step": 1e6 * wall / steps,
+            "realtime_factor": steps * st.dt / wall}
+
+
 def _profile(case: Case, contact: str) -> dict:
     """Where a step's time goes: model evaluations per step and the cost of one."""
     st = _stepper("exudyn", case, contact)
@@ -253,6 +279,9 @@ def run_bench(steps: int = 500, backend: str = "exudyn", quiet: bool = False) ->
                 if "exudyn" in backends:
                     result["cases"][f"{case.name}/{contact}/exudyn_floor"] = _floor(
                         case, contact, min(steps, 300))
+                    if case.name == "straight":
+                        result["cases"][f"{case.name}/{contact}/exudyn_solve_dynamic"] = (
+                            _solve_dynamic(case, contact, steps))
         if "exudyn" in backends:
             result["profile"] = {f"{c.name}/{k}": _profile(c, k) for c in cases[:2]
                                  for k in contacts}
