@@ -61,10 +61,25 @@ class ExudynStepper:
     start : StartSpec.  solver : SolverSpec.  mesh : triangle mesh for the centroid mode.
     finish_station : m, not used for stopping here (the run loop stops at the finish).
 
-    Friction in ``bilateral`` uses ``solver.friction_lambda``: "last_step" = the multipliers of
-    the previous step (read after each step; one Newton iterate behind), "iterate" = the
-    current Newton iterate from ``mbs.systemData.GetAECoordinates()`` (zero at a step's first
-    residual).
+    Friction in ``bilateral`` uses ``solver.friction_lambda``: "last_step" (default) = the
+    multipliers of the previous step (read after each step), "iterate" = the current Newton
+    iterate from ``mbs.systemData.GetAECoordinates()`` (zero at a step's first residual).
+    Measured (``skeleton bench``): straight_incline 1.0 vs 4.0 Newton iterations per step,
+    positions 1e-7 m apart after 5 s; banked_curve arc 3.0 vs 5.0 iterations per step,
+    6e-5 m and at most 1.6 N of normal force apart after 5 s. The compliant contact has no
+    lag: its friction uses the normal force of the same iterate.
+
+    Known limitation: with ``bilateral`` contacts the runner-toe extension
+    (``params.toe_per_alpha`` > 0) is unstable in a banked arc: the four constraints fix
+    alpha to the surface's twist, the toe turns that into steering, and alpha runs away
+    (left the track after 1.4 s at 25 m/s, R = 25 m). With toe 0 the arc is stable (roll
+    within 1.1 degrees of the equilibrium of its path). With ``compliant`` contacts and the
+    default toe the roll in the arc oscillates by about +-10 degrees around a value 3 to 7
+    degrees above equilibrium; with toe 0 it settles within 1 degree.
+
+    Stepping: one ``SolveSteps`` per call at fixed dt. A step Newton cannot take (an impact:
+    the contact set cycles between two iterates) is redone from its start in 8, then 32
+    sub-steps (``extra["step_retry"]``) before SolverFailure is raised.
     """
 
     backend = "exudyn"
