@@ -1,21 +1,25 @@
 """Autopilot: steering moments from the sled's state relative to the track.
 
-A cascade controller in the local tangent plane of the ice under the centre of mass:
+The sled turns through a curve by riding up the outer wall, where the ice's normal force
+leans into the turn; steering only shapes that ride. Seen in the tangent plane of the ice
+under the centre of mass, the height on the wall is a nearly undamped pendulum about the
+equilibrium line (the height where the wall's inclination equals atan(v^2 kappa / g)), and
+the one force the athlete controls is the runners' cornering force, set by the body's slip
+angle beta (body axis against the direction of travel). So the controller is a cascade:
 
-* the outer loop turns the lateral error ``u - u*(s)`` and its rate into a desired heading
-  of the velocity relative to the track direction, clipped to ``heading_max``;
-* the inner loop turns the heading error and the yaw-rate error into one normalized steering
-  command ``c`` in [-1, 1] (+ = yaw left), with a feedforward yaw rate from the curvature
-  ahead, ``r_ff = v kappa(s + v t_look) (n . Z)`` (a sled circling at roll phi yaws about the
-  tilted normal at v/R cos phi);
-* ``c`` drives both steering inputs: M_alpha = c M_alpha_max (frame twist -> runner steer),
-  M_HS = c M_HS_max (head).
+* lateral loop: the lateral acceleration wanted, a = -w^2 (u - u*) - 2 z w (u_dot - u*_dot),
+  becomes a desired slip beta* = a m / (C_s,avg sum N) (the cornering force per rad of slip
+  at the present normal load), clipped to ``beta_max``;
+* heading loop: the body is turned to psi_v + beta* (psi_v: direction of travel against the
+  track direction), with yaw-rate damping about the feedforward yaw rate of the curve ahead,
+  r_ff = v kappa(s + v t_look) (n . Z) (a sled circling at roll phi yaws about the tilted
+  normal at v/R cos phi);
+* the resulting command c in [-1, 1] (+ = yaw left) drives both inputs:
+  M_alpha = c M_alpha_max (frame twist -> runner steer), M_HS = c M_HS_max (head).
 
-The target line ``u*(s)`` is by default the floor centre on straights and, in curves, the
-height on the outer wall where the wall's inclination equals the equilibrium roll
-atan(v^2 kappa / g) at the current speed (``Track.equilibrium_u``), looked up ahead so the
-sled rises into the curve and comes down at its exit; or a user line from a CSV file
-(``station,u`` per row, m). Everything is a pure function of the inputs: deterministic.
+The target line ``u*(s)`` is by default the floor centre on straights and the equilibrium
+line in curves at the present speed (``Track.equilibrium_u``), read ``lookahead`` seconds
+ahead, or a user line from a CSV file (``station,u`` per row, m). Deterministic.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ import numpy as np
 
 from .errors import SceneError
 from .inputs import InputSource
+from .kinematics import rotation
 from .params import G, SledParams
 from .stepping import SledState, StepDiagnostics
 
@@ -37,20 +42,23 @@ from .stepping import SledState, StepDiagnostics
 class AutopilotGains:
     """Gains of the cascade controller (SI; command c is dimensionless in [-1, 1]).
 
-    k_u : rad of desired heading per m of lateral error.  k_ud : rad per m/s of lateral rate.
-    heading_max : rad, bound on the desired heading.  k_psi : command per rad of heading error.
+    omega : rad/s, bandwidth of the lateral loop.  zeta : its damping ratio.
+    beta_max : rad, bound on the desired body slip.  k_psi : command per rad of heading error.
     k_r : command per rad/s of yaw-rate error.  lookahead : s, how far ahead the target line
     and the curvature are read.  feedforward : scale of the curvature feedforward (0 = off).
+    smoothing : s, the equilibrium line is averaged over this much travel time, centred, so
+    the sled starts climbing before a curve and comes down gently after it.
     assist : share of the autopilot when mixed with a human (1 = autopilot only).
     """
 
-    k_u: float = 0.25
-    k_ud: float = 0.12
-    heading_max: float = 0.12
-    k_psi: float = 6.0
-    k_r: float = 1.5
-    lookahead: float = 0.4
+    omega: float = 2.0
+    zeta: float = 0.8
+    beta_max: float = 0.12
+    k_psi: float = 12.0
+    k_r: float = 2.0
+    lookahead: float = 0.3
     feedforward: float = 1.0
+    smoothing: float = 1.0
     assist: float = 1.0
 
 
@@ -62,6 +70,7 @@ class Autopilot:
         self.track, self.params = track, params
         self.gains = gains or AutopilotGains()
         self.line = line
+        self.table = None if line is not None else TargetTable(track, self.gains.smoothing)
         self._warm: np.ndarray | None = None
         self.last: dict[str, float] = {}
 
@@ -88,38 +97,78 @@ class Autopilot:
         """Target lateral position u*(s), m (+ left), for a sled at ``speed`` m/s."""
         if self.line is not None:
             return float(np.interp(s, self.line[0], self.line[1]))
-        return float(self.track.equilibrium_u(s, speed))
+        return self.table(s, speed)
 
     def __call__(self, t: float, state: SledState, diag: StepDiagnostics) -> tuple[float, float]:
-        g = self.gains
-        warm = self._warm
-        c = self.track.surface.closest(state.pos[None, :], warm)
+        g, p = self.gains, self.params
+        c = self.track.surface.closest(state.pos[None, :], self._warm)
         self._warm = np.array([[c.s[0], c.w[0]]])
-        n, t_s = c.normal[0], c.t_s[0]
+        n, t_s, t_w = c.normal[0], c.t_s[0], c.t_w[0]
         lat = np.cross(n, t_s)
         v = state.vel
         speed = float(np.linalg.norm(v))
         s, u = float(c.s[0]), float(c.u[0])
-        x_body = _body_x(state.quat)
-        psi_v = float(np.arctan2(v @ lat, v @ t_s))          # direction of travel vs track
+        x_body = rotation(state.quat)[:, 0]
+        psi_v = float(np.arctan2(v @ lat, v @ t_s))            # direction of travel vs track
         psi_b = float(np.arctan2(x_body @ lat, x_body @ t_s))  # body axis vs track
-        u_dot = float(v @ c.t_w[0])
+        u_dot = float(v @ t_w)
         ahead = s + speed * g.lookahead
         u_star = self.target(ahead, speed)
-        u_star_rate = (u_star - self.target(s, speed)) / max(g.lookahead, 1e-6)
-        err, err_rate = u - u_star, u_dot - u_star_rate
-        heading_des = float(np.clip(-g.k_u * err - g.k_ud * err_rate, -g.heading_max,
-                                    g.heading_max))
+        u_star_dot = (u_star - self.target(s, speed)) / max(g.lookahead, 1e-6)
+        acc = -g.omega ** 2 * (u - u_star) - 2 * g.zeta * g.omega * (u_dot - u_star_dot)
+        load = max(float(np.sum(np.maximum(diag.lam, 0.0))), 0.5 * p.mass * G)
+        grip = 0.5 * (p.cs_front + p.cs_rear) * load
+        beta = float(np.clip(acc * p.mass / grip, -g.beta_max, g.beta_max))
         kappa = float(self.track.centerline.curvature(np.array([ahead]))[0])
         r_ff = g.feedforward * speed * kappa * float(n[2])
         r = float(state.omega @ n)
-        # the body is steered so that its axis leads the velocity by the heading error
-        cmd = g.k_psi * (heading_des - psi_v) - g.k_r * (r - r_ff) \
-            - 0.5 * g.k_psi * (psi_b - psi_v)
+        cmd = g.k_psi * (psi_v + beta - psi_b) - g.k_r * (r - r_ff)
         cmd = float(np.clip(cmd, -1.0, 1.0))
-        self.last = {"s": s, "u": u, "u_star": u_star, "heading_des": heading_des,
-                     "psi_v": psi_v, "psi_b": psi_b, "r": r, "r_ff": r_ff, "cmd": cmd}
-        return cmd * self.params.m_alpha_max, cmd * self.params.m_hs_max
+        self.last = {"s": s, "u": u, "u_star": u_star, "beta": beta, "psi_v": psi_v,
+                     "psi_b": psi_b, "r": r, "r_ff": r_ff, "cmd": cmd}
+        return cmd * p.m_alpha_max, cmd * p.m_hs_max
+
+
+class TargetTable:
+    """The equilibrium line u_eq(s, v) of a track, averaged over ``smoothing`` s of travel.
+
+    Tabulated at the track grid's stations for speeds 6..44 m/s every 2 m/s and looked up
+    bilinearly (a lookup costs a few microseconds, the equilibrium search itself ~100).
+    """
+
+    SPEEDS = np.arange(6.0, 46.0, 2.0)
+
+    def __init__(self, track, smoothing: float, exit_lead: float = 0.5) -> None:
+        self.s = np.asarray(track.grid.s, dtype=float)
+        raw = track.equilibrium_table(self.SPEEDS)
+        eq = raw.copy()
+        if smoothing > 0:
+            # centred moving average over a window of v * smoothing metres, by the integral
+            integral = np.concatenate([np.zeros((len(raw), 1)), np.cumsum(
+                0.5 * (raw[:, 1:] + raw[:, :-1]) * np.diff(self.s), axis=1)], axis=1)
+            for j, v in enumerate(self.SPEEDS):
+                h = 0.5 * v * smoothing
+                hi = np.interp(self.s + h, self.s, integral[j])
+                lo = np.interp(self.s - h, self.s, integral[j])
+                raw[j] = (hi - lo) / (np.minimum(self.s + h, self.s[-1])
+                                      - np.maximum(self.s - h, self.s[0]))
+        # never above the equilibrium line ``exit_lead`` s ahead: out of a curve the sled
+        # comes down before the wall shrinks back to the straight's under it
+        for j, v in enumerate(self.SPEEDS):
+            ahead = np.interp(self.s + v * exit_lead, self.s, eq[j])
+            same = np.sign(ahead) == np.sign(raw[j])
+            raw[j] = np.where(same, np.sign(raw[j]) * np.minimum(np.abs(raw[j]), np.abs(ahead)),
+                              0.0)
+        self.u = raw
+
+    def __call__(self, s: float, speed: float) -> float:
+        sp = self.SPEEDS
+        x = float(np.clip((speed - sp[0]) / (sp[1] - sp[0]), 0.0, len(sp) - 1.000001))
+        j = int(x)
+        f = x - j
+        a = np.interp(s, self.s, self.u[j])
+        b = np.interp(s, self.s, self.u[j + 1])
+        return float((1 - f) * a + f * b)
 
 
 class AssistedInput:
@@ -156,13 +205,6 @@ def read_line(path: Path, where: str = "<scene>") -> tuple[np.ndarray, np.ndarra
     if len(arr) < 2 or np.any(np.diff(arr[:, 0]) <= 0):
         raise SceneError(str(path), "station", "at least two rows with increasing stations")
     return arr[:, 0], arr[:, 1]
-
-
-def _body_x(quat: np.ndarray) -> np.ndarray:
-    """The body x' axis in frame N from Euler parameters (scalar first)."""
-    e0, e1, e2, e3 = quat
-    return np.array([e0 * e0 + e1 * e1 - e2 * e2 - e3 * e3, 2 * (e1 * e2 + e0 * e3),
-                     2 * (e1 * e3 - e0 * e2)])
 
 
 def equilibrium_roll(speed: float, curvature: float) -> float:

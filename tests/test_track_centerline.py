@@ -10,6 +10,7 @@ import pytest
 from scipy.special import fresnel
 
 from track_builder.centerline import (
+    MIN_CLOTHOID_TIME,
     CenterLine,
     bank_angle,
     default_clothoid_length,
@@ -162,14 +163,16 @@ def test_smoothed_slope_continuous_and_without_kinks(park):
 
 
 def test_default_clothoid_rule_gives_the_target_roll_rate():
-    for r, v in [(25.0, 25.0), (50.0, 33.0), (35.0, 15.0)]:
+    for r, v in [(25.0, 25.0), (50.0, 33.0), (35.0, 15.0), (50.0, 18.0)]:
         lc = default_clothoid_length(r, v)
         f = np.linspace(0, 1, 4001)
         bank = bank_angle(f, 1 / r, v)
         rate = v * np.max(np.abs(np.gradient(bank, f * lc)))
-        assert 1.45 < rate <= 1.5 + 1e-6
-        # shorter clothoids ask more
-        lc2 = 0.8 * lc
+        assert rate <= 1.5 + 1e-6 and lc >= MIN_CLOTHOID_TIME * v - 1e-9
+        # the shortest such clothoid: one of the two bounds is reached
+        assert rate > 1.45 or lc < MIN_CLOTHOID_TIME * v + 0.1
+        # without the time bound, shorter clothoids ask more
+        lc2 = 0.8 * default_clothoid_length(r, v, min_time=0.0)
         assert v * np.max(np.abs(np.gradient(bank, f * lc2))) > 1.5
 
 

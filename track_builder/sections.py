@@ -153,30 +153,48 @@ def equilibrium_roll(speed: float, curvature: float, slope: float = 0.0) -> floa
     return math.atan(speed**2 * abs(curvature) / (G * math.cos(slope)))
 
 
+OUTER_WALL_RADIUS = 1.6  # m, radius of the outer wall's bowl from the floor up to vertical
+OUTER_LIP = 0.25  # m, height of the lip at the top that leans in to OUTER_TOP_INCLINATION
+
+
 def _wall_shape(radius: float, design_speed: float, wall_height: float,
                 n: int = 400) -> np.ndarray:
     """Target outer wall (n, 2) (q, z) from the floor end to the top, m.
 
-    Inclination phi(t) = phi_top (a t + (1 - a) t^2), t = arc fraction, grows smoothly from
-    0 at the floor to 97 degrees at the top; a is chosen so the equilibrium roll at the
-    design speed is reached at about 55 % of the wall height.
+    A bowl of constant radius (``OUTER_WALL_RADIUS``, less on low walls) from the floor
+    (inclination 0) up to vertical, a vertical wall, and a lip over the top ``OUTER_LIP``
+    leaning in to 97 degrees. The equilibrium roll atan(v^2 / (g R)) of any speed lies on
+    the bowl, a short way out from the floor (R_w * roll of arc), where the bowl's curvature
+    keeps the sled's lateral pendulum stiff (omega^2 = g / (R_w cos roll)); the vertical
+    wall above it is the margin for a sled that is faster than the curve's design speed.
+    ``radius`` and ``design_speed`` are checked against that margin by the tests.
     """
-    psi = equilibrium_roll(design_speed, 1.0 / radius)
-    t = np.linspace(0.0, 1.0, n)
-    best = None
-    for a in np.linspace(0.05, 1.95, 39):
-        phi = OUTER_TOP_INCLINATION * (a * t + (1 - a) * t * t)
-        z = np.concatenate([[0.0], np.cumsum(0.5 * (np.sin(phi[1:]) + np.sin(phi[:-1])))])
-        frac = np.interp(psi, phi, z) / z[-1]
-        if best is None or abs(frac - 0.55) < best[0]:
-            best = (abs(frac - 0.55), phi)
-    phi = best[1]
-    dq = 0.5 * (np.cos(phi[1:]) + np.cos(phi[:-1]))
-    dz = 0.5 * (np.sin(phi[1:]) + np.sin(phi[:-1]))
-    q = np.concatenate([[0.0], np.cumsum(dq)])
-    z = np.concatenate([[0.0], np.cumsum(dz)])
-    scale = wall_height / z[-1]
-    return np.column_stack([HALF_FLOOR + q * scale, z * scale])
+    rw = min(OUTER_WALL_RADIUS, wall_height - OUTER_LIP - 0.3)
+    if rw <= 0.2:
+        raise ValueError(f"wall_height {wall_height} m is too low for a curve wall")
+    # curvature along the wall's arc length: 1/rw in the bowl up to 75 degrees, easing
+    # linearly to 0 at vertical (so a degree-12 Bezier follows it without ripples), 0 up the
+    # vertical wall, and a smooth lean-in over the lip
+    ease = math.radians(15.0)
+    bowl = rw * (math.pi / 2 - ease)
+    taper = 2 * ease * rw
+    lip_angle = OUTER_TOP_INCLINATION - math.pi / 2
+    sig = np.linspace(0.0, bowl + taper + wall_height, n)
+    kappa = np.where(sig < bowl, 1.0 / rw, np.clip(1.0 - (sig - bowl) / taper, 0.0, 1.0) / rw)
+    phi = np.concatenate([[0.0], np.cumsum(0.5 * (kappa[1:] + kappa[:-1]) * np.diff(sig))])
+    ds = np.diff(sig)
+    z = np.concatenate([[0.0], np.cumsum(ds * 0.5 * (np.sin(phi[1:]) + np.sin(phi[:-1])))])
+    keep = z <= wall_height
+    sig, phi, z = sig[keep], phi[keep], z[keep]
+    lip = np.clip((z - (wall_height - OUTER_LIP)) / OUTER_LIP, 0.0, 1.0)
+    phi = phi + lip_angle * lip * lip * (3 - 2 * lip)
+    sig = np.linspace(0.0, sig[-1], n)
+    phi = np.interp(sig, np.linspace(0.0, sig[-1], len(phi)), phi)
+    ds = np.diff(sig)
+    q = np.concatenate([[0.0], np.cumsum(ds * 0.5 * (np.cos(phi[1:]) + np.cos(phi[:-1])))])
+    z = np.concatenate([[0.0], np.cumsum(ds * 0.5 * (np.sin(phi[1:]) + np.sin(phi[:-1])))])
+    z *= wall_height / z[-1]
+    return np.column_stack([HALF_FLOOR + q, z])
 
 
 def parametric_marked_points(radius: float, design_speed: float, wall_height: float
@@ -258,6 +276,42 @@ def wall_inclination(section: np.ndarray, side: str, u: np.ndarray | None = None
     return 0.5 * (u[idx][1:] + u[idx][:-1]), ang
 
 
+def equilibrium_u_many(sections: np.ndarray, u: np.ndarray, curvature: np.ndarray,
+                       slope: np.ndarray, speed: float) -> np.ndarray:
+    """Equilibrium lateral position (K,) m on each of K sections for a sled at ``speed``.
+
+    sections : (K, 80, 2); u : (K, 80) their lateral arc lengths; curvature : (K,) signed,
+    1/m (> 0: left curve, outer wall on the right); slope : (K,) rad. The position is where
+    the outer wall's inclination (at segment midpoints, interpolated) first reaches the
+    equilibrium roll atan(v^2 |kappa| / (g cos slope)); clamped to the wall top when the
+    wall is not that steep; 0 on straights.
+    """
+    sec = np.asarray(sections, dtype=float)
+    u = np.asarray(u, dtype=float)
+    kappa = np.asarray(curvature, dtype=float)
+    psi = np.arctan(speed * speed * np.abs(kappa) / (G * np.cos(slope)))
+    out = np.zeros(len(sec))
+    for side, mask in (("right", kappa > 0), ("left", kappa < 0)):
+        if not np.any(mask):
+            continue
+        idx = _half(side)
+        d = np.diff(sec[mask][:, idx], axis=1)
+        ang = np.arctan2(d[..., 1], (1.0 if side == "left" else -1.0) * d[..., 0])
+        uh = u[mask][:, idx]
+        um = 0.5 * (uh[:, 1:] + uh[:, :-1])
+        p = psi[mask][:, None]
+        above = ang >= p
+        k = np.where(above.any(axis=1), above.argmax(axis=1), -1)
+        rows = np.arange(len(k))
+        kk = np.clip(k, 1, ang.shape[1] - 1)
+        f = np.clip((p[:, 0] - ang[rows, kk - 1]) / np.maximum(ang[rows, kk] - ang[rows, kk - 1],
+                                                               1e-12), 0.0, 1.0)
+        val = um[rows, kk - 1] + f * (um[rows, kk] - um[rows, kk - 1])
+        val = np.where(k == 0, um[:, 0], val)
+        out[mask] = np.where(k < 0, uh[:, -1], val)  # -1: clamped to the wall top
+    return out
+
+
 def equilibrium_point(section: np.ndarray, speed: float, curvature: float,
                       slope: float = 0.0, u: np.ndarray | None = None
                       ) -> tuple[float, float, float]:
@@ -272,22 +326,13 @@ def equilibrium_point(section: np.ndarray, speed: float, curvature: float,
     sec = np.asarray(section, dtype=float)
     side = "right" if curvature > 0 else "left"
     u_all = section_u(sec) if u is None else np.asarray(u, dtype=float)
-    um, ang = wall_inclination(sec, side, u_all)
-    psi = equilibrium_roll(speed, curvature, slope)
-    above = np.nonzero(ang >= psi)[0]
+    ueq = float(equilibrium_u_many(sec[None], u_all[None], np.array([curvature]),
+                                   np.array([slope]), speed)[0])
     idx = _half(side)
-    if len(above) == 0:
-        u = float(u_all[idx[-1]])  # clamped to the wall top
-    elif above[0] == 0:
-        u = float(um[0])
-    else:  # inclinations sit at segment midpoints: interpolate between them
-        k = above[0]
-        f = (psi - ang[k - 1]) / (ang[k] - ang[k - 1])
-        u = float(um[k - 1] + f * (um[k] - um[k - 1]))
     uh = u_all[idx] * (1.0 if side == "left" else -1.0)
-    y = float(np.interp(abs(u), uh, sec[idx, 0]))
-    z = float(np.interp(abs(u), uh, sec[idx, 1]))
-    return u, y, z
+    y = float(np.interp(abs(ueq), uh, sec[idx, 0]))
+    z = float(np.interp(abs(ueq), uh, sec[idx, 1]))
+    return ueq, y, z
 
 
 def equilibrium_u(section: np.ndarray, speed: float, curvature: float,

@@ -22,10 +22,10 @@ from .cache import load_entry, store_entry
 from .centerline import CenterLine, CurveInfo, curve_roll_rate, max_roll_rate
 from .errors import TrackSpecError
 from .grid import SectionGrid
-from .sections import N_POINTS, equilibrium_point
+from .sections import N_POINTS, equilibrium_point, equilibrium_u_many
 from .spec import TrackSpec, load_spec
 
-BUILDER_VERSION = f"{__version__}+geom3"  # bump whenever the built geometry changes
+BUILDER_VERSION = f"{__version__}+geom6"  # bump whenever the built geometry changes
 TRACKS_DIR = Path(__file__).parent / "tracks"
 
 __all__ = ["Track", "CurveInfo", "load_track", "build_track", "describe", "spec_hash",
@@ -138,6 +138,13 @@ class Track:
         if curvature is None:
             raise ValueError("curvature is required when a section array is given")
         return equilibrium_point(np.asarray(section_or_station), speed, curvature, slope)[0]
+
+    def equilibrium_table(self, speeds: np.ndarray) -> np.ndarray:
+        """Equilibrium line u (V, K), m, at the grid's stations for each speed (V,) in m/s."""
+        kappa = self.centerline.curvature(self.grid.s)
+        slope = self.centerline.slope(self.grid.s)
+        return np.stack([equilibrium_u_many(self.yz, self.grid.u, kappa, slope, float(v))
+                         for v in np.asarray(speeds, dtype=float)])
 
     def max_roll_rate(self) -> tuple[float, float]:
         """Largest roll rate the sections ask at the design speeds, rad/s, and its station."""
