@@ -74,8 +74,9 @@ class ExudynStepper:
     alpha to the surface's twist, the toe turns that into steering, and alpha runs away
     (left the track after 1.4 s at 25 m/s, R = 25 m). With toe 0 the arc is stable (roll
     within 1.1 degrees of the equilibrium of its path). With ``compliant`` contacts and the
-    default toe the roll in the arc oscillates by about +-10 degrees around a value 3 to 7
-    degrees above equilibrium; with toe 0 it settles within 1 degree.
+    default toe the roll does not settle in the arc (entered at its start: 6 to 13 degrees
+    rms, mean up to 10 degrees above equilibrium at 20-30 m/s); with toe 0 it settles
+    within 1 degree.
 
     Stepping: one ``SolveSteps`` per call at fixed dt. A step Newton cannot take (an impact:
     the contact set cycles between two iterates) is redone from its start in 8, then 32
