@@ -239,8 +239,8 @@ class ExudynStepper:
 
     def _diagnostics(self, q, qd, iterations: int, wall: float) -> StepDiagnostics:
         m = self.model
-        m.evaluate(q, qd, self._m_alpha, self._m_hs, self._lam if self.bilateral else None,
-                   want_jac=False)
+        # same arguments as the force user function's last call: usually a cache hit
+        m.evaluate(q, qd, self._m_alpha, self._m_hs, self._lam if self.bilateral else None)
         sc = m.last_scalars()
         lam = self._lam.copy() if self.bilateral else m.normal_force_values()
         cm = m.cm_query(q)

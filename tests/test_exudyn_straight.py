@@ -99,11 +99,13 @@ def test_same_inputs_give_identical_runs(contact):
         assert np.array_equal(a[key], b[key]), key
 
 
-def test_energy_without_dissipation_is_conserved_to_the_integrator_tolerance():
-    """Frictionless, no drag, undamped frame: the energy only falls by the integrator's
-    numerical dissipation (rho_inf = 0) and never rises."""
+@pytest.mark.parametrize("contact", ["compliant", "bilateral"])
+def test_energy_without_dissipation_is_conserved_to_the_integrator_tolerance(contact):
+    """Frictionless, no drag, undamped frame: the energy (with the contact spring's potential
+    for compliant) only falls by the integrator's numerical dissipation (rho_inf = 0) and the
+    contact damping, and never rises."""
     p = SledParams(mu_front=0.0, mu_rear=0.0, cd=0.0, frame_damping=0.0)
-    r = run(stepper("bilateral", p), 500)
+    r = run(stepper(contact, p), 500)
     e = r["energy"]
     assert np.all(np.diff(e) < 1e-6 * np.abs(e).max())
     assert abs(e[-1] - e[0]) < 1e-3 * abs(e[0])
