@@ -645,7 +645,8 @@ def render_overview(images: Sequence[Path], path: Path, title: str, cols: int = 
             tiles.append(im.convert("RGB").reduce(shrink))
     cw = max(t.width for t in tiles)
     if text:
-        tiles.append(Image.new("RGB", (cw, tiles[0].height), "white"))
+        tiles.append(Image.new("RGB", (cw, max(tiles[0].height, 40 + 17 * len(text))),
+                               "white"))
     cols = min(cols, len(tiles))
     rows = math.ceil(len(tiles) / cols)
     row_h = [max(t.height for t in tiles[r * cols:(r + 1) * cols]) for r in range(rows)]
