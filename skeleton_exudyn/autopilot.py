@@ -48,6 +48,8 @@ class AutopilotGains:
     and the curvature are read.  feedforward : scale of the curvature feedforward (0 = off).
     smoothing : s, the equilibrium line is averaged over this much travel time, centred, so
     the sled starts climbing before a curve and comes down gently after it.
+    exit_lead : s, the target is never higher on the wall than the equilibrium line this far
+    ahead, so the sled comes down before a curve's exit.
     assist : share of the autopilot when mixed with a human (1 = autopilot only).
     """
 
@@ -59,6 +61,7 @@ class AutopilotGains:
     lookahead: float = 0.3
     feedforward: float = 1.0
     smoothing: float = 1.0
+    exit_lead: float = 0.5
     assist: float = 1.0
 
 
@@ -70,7 +73,8 @@ class Autopilot:
         self.track, self.params = track, params
         self.gains = gains or AutopilotGains()
         self.line = line
-        self.table = None if line is not None else TargetTable(track, self.gains.smoothing)
+        self.table = None if line is not None else TargetTable(track, self.gains.smoothing,
+                                                              self.gains.exit_lead)
         self._warm: np.ndarray | None = None
         self.last: dict[str, float] = {}
 

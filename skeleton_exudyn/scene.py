@@ -8,7 +8,9 @@ expected. Layout (every table and key optional except ``scene.track``)::
     [sled]    preset = "project" | "thesis", then any SledParams field (SI units)
     [start]   station (m), speed (m/s) or speed_kmh, lateral (m, + left), heading (rad, + left)
     [solver]  backend, dt, rho_inf, contact, surface, contact_stiffness, contact_damping,
-              friction_lambda, newton_tol, max_iterations
+              friction_lambda, newton_tol, max_iterations; for the reference backend also
+              reference_weighting ("thesis" | "consistent"), reference_tol,
+              reference_max_iterations, reference_floor_tol, reference_position_tol
     [inputs]  mode = "script" | "autopilot" | "none"; m_alpha, m_hs = [[t, N m], ...] (sorted);
               clip (bool, clip to the sled's limits); [inputs.autopilot] options, passed through
     [stop]    at_finish (bool), max_gap (m: centre of mass farther from the ice = left track)
@@ -217,9 +219,26 @@ def _start(where: str, tab: dict[str, Any]) -> StartSpec:
                      heading=_number(where, "start.heading", tab.get("heading", d.heading)))
 
 
+REFERENCE_OPTIONS = {"reference_weighting": ("thesis", "consistent"), "reference_tol": None,
+                     "reference_max_iterations": None, "reference_floor_tol": None,
+                     "reference_position_tol": None}
+
+
 def _solver(where: str, tab: dict[str, Any]) -> SolverSpec:
     allowed = {f.name for f in fields(SolverSpec)} - {"extra"}
-    _keys(where, "solver", tab, allowed)
+    _keys(where, "solver", tab, allowed | set(REFERENCE_OPTIONS))
+    extra: dict[str, Any] = {}
+    for k, choices in REFERENCE_OPTIONS.items():
+        if k not in tab:
+            continue
+        if choices is not None:
+            extra[k] = _choice(where, f"solver.{k}", tab[k], choices)
+        elif k == "reference_max_iterations":
+            if isinstance(tab[k], bool) or not isinstance(tab[k], int) or tab[k] < 1:
+                raise SceneError(where, f"solver.{k}", "an integer >= 1", tab[k])
+            extra[k] = tab[k]
+        else:
+            extra[k] = _positive(where, f"solver.{k}", tab[k])
     d = SolverSpec()
     rho = _number(where, "solver.rho_inf", tab.get("rho_inf", d.rho_inf))
     if not 0.0 <= rho <= 1.0:
@@ -241,6 +260,7 @@ def _solver(where: str, tab: dict[str, Any]) -> SolverSpec:
                                 tab.get("friction_lambda", d.friction_lambda), FRICTION_LAMBDA),
         newton_tol=_positive(where, "solver.newton_tol", tab.get("newton_tol", d.newton_tol)),
         max_iterations=iters,
+        extra=extra,
     )
 
 
