@@ -11,9 +11,9 @@ from skeleton_exudyn.compare import cmd_compare
 from skeleton_exudyn.runlog import read_runlog
 
 
-def test_scene_on_both_backends(tmp_path, capsys):
+def test_scene_on_both_backends(tmp_path, capsys, scenes_dir):
     out = tmp_path / "cmp"
-    args = Namespace(inputs=["scenes/straight_incline.toml"], out=str(out), duration=0.5,
+    args = Namespace(inputs=[str(scenes_dir / "straight_incline.toml")], out=str(out), duration=0.5,
                      dt=0.01, json=True)
     assert cmd_compare(args) == 0
     result = json.loads(capsys.readouterr().out)

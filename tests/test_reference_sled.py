@@ -95,12 +95,12 @@ def test_newton_that_cannot_converge_stops_cleanly(incline):
     assert info.value.s == pytest.approx(20.0, abs=0.5)
 
 
-def test_run_loop_turns_a_failure_into_a_stop_reason(tmp_path, incline):
+def test_run_loop_turns_a_failure_into_a_stop_reason(tmp_path, incline, scenes_dir):
     from skeleton_exudyn.runlog import read_runlog
     from skeleton_exudyn.runner import run_scene
     from skeleton_exudyn.scene import load_scene
 
-    scene = load_scene("scenes/straight_incline.toml").with_overrides(backend="reference",
+    scene = load_scene(scenes_dir / "straight_incline.toml").with_overrides(backend="reference",
                                                                       duration=1.0)
     scene = replace(scene, solver=replace(scene.solver, extra={"reference_max_iterations": 1}))
     result = run_scene(scene, out=tmp_path / "fail.npz", progress=False, track=incline)
