@@ -249,6 +249,7 @@ class ExudynStepper:
                  "step_retry": float(self._retries),
                  "query_failures": float(np.count_nonzero(sc[:, S_ITER] < 0.0)),
                  "cm_gap": float(cm[OUT_DIST])}
+        extra.update(m.body_contact_extra())
         diag = StepDiagnostics(lam=lam, delta=sc[:, S_DELTA].copy(), iterations=int(iterations),
                                step_wall=wall, energy=m.energy(q, qd), s=float(cm[OUT_S]),
                                u=float(cm[OUT_U]), contact_s=sc[:, S_S].copy(),

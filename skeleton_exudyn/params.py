@@ -2,8 +2,9 @@
 
 Every value is SI. ``SledParams.thesis()`` is the thesis set-up as published; the plain
 constructor gives the project's defaults, which differ only in the named extensions:
-separate front/rear cornering stiffness, a torsional frame stiffness on alpha and the
-effective runner steer angle that the frame deformation causes.
+separate front/rear cornering stiffness, a torsional frame stiffness on alpha, the
+effective runner steer angle that the frame deformation causes and the body's contact
+with the walls (side bumpers / athlete).
 """
 
 from __future__ import annotations
@@ -32,6 +33,17 @@ class SledParams:
     toe_per_alpha : effective runner steer angle per rad of alpha (extension: the bent runner
         carving; front contacts steer +toe, rear -toe; 0 in the thesis).
     m_alpha_max, m_hs_max : input limits, N m.
+    bumper_x, bumper_y, bumper_z : body contact points (extension; off in the thesis) at
+        (+-bumper_x, +-bumper_y, bumper_z) in frame B, m: the sides of the sled frame (its
+        bumpers) and the athlete's shoulders/hips, where a real sled touches a wall.
+        Defaults: 0.4 m fore/aft of the centre of mass (sled 0.8-1.2 m long), half the
+        body width out (0.225 m, 4.5 cm outside the runners) and 7.5 cm above the runner
+        contacts (z = -0.05 against c = 0.125).
+    bumper_stiffness, bumper_damping : one-sided compliant law per body point, N/m and
+        N s/m (0 stiffness: no body contact, as in the thesis and the plain defaults; the
+        descent scenes use 2.8e5, the runners' value). Same law as the runners.
+    mu_body : Coulomb friction of a body point sliding on ice (plastic bumper / race suit on
+        ice, 0.1-0.2 for polymers and fabric sliding on ice; 0.15 the middle).
     """
 
     mass: float = 115.0
@@ -56,12 +68,19 @@ class SledParams:
     toe_per_alpha: float = 6.98
     m_alpha_max: float = 100.0
     m_hs_max: float = 10.0
+    bumper_x: float = 0.4
+    bumper_y: float = 0.225
+    bumper_z: float = -0.05
+    bumper_stiffness: float = 0.0
+    bumper_damping: float = 2000.0
+    mu_body: float = 0.15
 
     def __post_init__(self) -> None:
         positive = ("mass", "height", "width", "depth", "a", "b", "air_density",
                     "m_alpha_max", "m_hs_max", "lateral_saturation")
         nonneg = ("c", "iyy_scale", "ialpha_scale", "mu_front", "mu_rear", "cs_front",
-                  "cs_rear", "cd", "frame_stiffness", "frame_damping", "toe_per_alpha")
+                  "cs_rear", "cd", "frame_stiffness", "frame_damping", "toe_per_alpha",
+                  "bumper_x", "bumper_y", "bumper_stiffness", "bumper_damping", "mu_body")
         for name in positive:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
@@ -70,14 +89,17 @@ class SledParams:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be >= 0, got {v!r}")
+        if not np.isfinite(self.bumper_z):
+            raise ValueError(f"bumper_z must be finite, got {self.bumper_z!r}")
         if self.frontal_area is not None and not self.frontal_area > 0:
             raise ValueError(f"frontal_area must be > 0, got {self.frontal_area!r}")
 
     @classmethod
     def thesis(cls, **overrides: float) -> SledParams:
-        """The thesis's chapter-4 set-up: C_s = 2.5 front and rear, no frame stiffness, no toe."""
+        """The thesis's chapter-4 set-up: C_s = 2.5 front and rear, no frame stiffness, no toe,
+        no body contact."""
         base = dict(cs_front=2.5, cs_rear=2.5, frame_stiffness=0.0, frame_damping=0.0,
-                    toe_per_alpha=0.0)
+                    toe_per_alpha=0.0, bumper_stiffness=0.0)
         base.update(overrides)
         return cls(**base)
 

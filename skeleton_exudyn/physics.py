@@ -23,6 +23,13 @@ l_k = n_k x t_k and delta_k = atan2(v_lat, v_long). sg is a smooth sign (|v_long
 gives 1, so a sled that stops does not get pushed backwards). Drag at the centre of mass,
 gravity, M_alpha on alpha, M_HS about body z' and the frame torsion on alpha complete Q.
 
+Body contact (extension, off in ``SledParams.thesis()``): four rigid points of the sled
+body, (+-bumper_x, +-bumper_y, bumper_z) in frame B (sx, sy as above), where the frame's
+side bumpers and the athlete touch a wall. Each is one-sided and compliant in either
+runner formulation: the same closest-point query and normal law (bumper stiffness and
+damping), Coulomb friction -mu_body N v_t / sqrt(|v_t|^2 + V_EPS^2) against the sliding
+velocity v_t in the tangent plane.
+
 Units SI throughout; angles in rad.
 """
 
@@ -49,19 +56,27 @@ SAT_BLEND = 0.1     # fraction of the lateral saturation bound used for its C1 b
 
 # parameter vector layout of the kernels
 (P_M, P_G, P_IXX, P_IYY, P_IZZ, P_IA, P_A, P_B, P_C, P_MUF, P_MUR, P_CSF, P_CSR, P_SAT,
- P_DRAG, P_KF, P_CF, P_TOE, P_KN, P_CN, P_RAMP, P_BLEND, P_VEPS) = range(23)
-N_PRM = 23
+ P_DRAG, P_KF, P_CF, P_TOE, P_KN, P_CN, P_RAMP, P_BLEND, P_VEPS, P_BX, P_BY, P_BZ, P_BK, P_BC,
+ P_BMU) = range(29)
+N_PRM = 29
 
 # per-contact scalar layout (S array, (4, N_SC))
 (S_DIST, S_S, S_W, S_U, S_BEYOND, S_DELTA, S_VLONG, S_VLAT, S_ITER, S_PEN_RATE) = range(10)
 N_SC = 10
+
+# per-body-point scalar layout (BS array, (4, N_BS)): gap (m), penetration rate (m/s),
+# normal force (N), clamped at the wall top (1/0), query iterations
+(B_DIST, B_PEN_RATE, B_FORCE, B_BEYOND, B_ITER) = range(5)
+N_BS = 5
+N_BODY = 4  # body contact points: left-front, right-front, left-rear, right-rear
 
 MODE_COMPLIANT, MODE_BILATERAL = 0, 1
 
 # layout of the flat work buffer of the fused kernel (offsets in float64)
 _SIZES = (("ROT", 9), ("GL", 12), ("P", 12), ("V", 12), ("N", 12), ("C", 12), ("T", 12),
           ("L", 12), ("J", 96), ("S", 4 * N_SC), ("QOUT", 20), ("Q", 8), ("DQQ", 64),
-          ("DQQD", 64), ("NF", 4), ("DNQ", 32), ("DNQD", 32), ("W", 32), ("CQ", 32))
+          ("DQQD", 64), ("NF", 4), ("DNQ", 32), ("DNQD", 32), ("W", 32), ("CQ", 32),
+          ("BP", 12), ("BV", 12), ("BN", 12), ("BJ", 96), ("BS", 4 * N_BS))
 _OFF = {}
 _o = 0
 for _name, _n in _SIZES:
@@ -69,7 +84,7 @@ for _name, _n in _SIZES:
     _o += _n
 WORK_SIZE = _o
 (O_ROT, O_GL, O_P, O_V, O_N, O_C, O_T, O_L, O_J, O_S, O_QOUT, O_Q, O_DQQ, O_DQQD, O_NF, O_DNQ,
- O_DNQD, O_W, O_CQ) = (_OFF[name] for name, _ in _SIZES)
+ O_DNQD, O_W, O_CQ, O_BP, O_BV, O_BN, O_BJ, O_BS) = (_OFF[name] for name, _ in _SIZES)
 
 
 # ---------------------------------------------------------------- scalar laws (C1)
@@ -266,6 +281,60 @@ def _kinematics_factory(query):
                 Cq[k, j] = Nn[k, 0] * J[k, 0, j] + Nn[k, 1] * J[k, 1, j] + Nn[k, 2] * J[k, 2, j]
 
     @njit(cache=True)
+    def body_kinematics_nb(arrays, q, qd, prm, warm, rot, gl, BP, BV, BN, BJ, BS, qout):
+        """Positions BP, velocities BV, surface normals BN, Jacobians BJ (4, 3, 8) and the
+        BS scalars of the four body contact points; warm rows 4..7 are their (s, w) starts."""
+        wb = np.zeros(3)
+        for i in range(3):
+            acc = 0.0
+            for j in range(4):
+                acc += gl[i, j] * qd[3 + j]
+            wb[i] = acc
+        bk = np.zeros(3)
+        tmp = np.zeros(3)
+        mt = np.zeros((3, 4))
+        for k in range(N_BODY):
+            bk[0] = SX[k] * prm[P_BX]
+            bk[1] = SY[k] * prm[P_BY]
+            bk[2] = prm[P_BZ]
+            _cross(wb, bk, tmp)
+            for i in range(3):
+                pi = q[i]
+                vi = qd[i]
+                for j in range(3):
+                    pi += rot[i, j] * bk[j]
+                    vi += rot[i, j] * tmp[j]
+                BP[k, i] = pi
+                BV[k, i] = vi
+            for j in range(4):
+                mt[0, j] = -bk[2] * gl[1, j] + bk[1] * gl[2, j]
+                mt[1, j] = bk[2] * gl[0, j] - bk[0] * gl[2, j]
+                mt[2, j] = -bk[1] * gl[0, j] + bk[0] * gl[1, j]
+            for i in range(3):
+                for j in range(8):
+                    BJ[k, i, j] = 0.0
+                BJ[k, i, i] = 1.0
+                for j in range(4):
+                    acc = 0.0
+                    for m in range(3):
+                        acc += rot[i, m] * mt[m, j]
+                    BJ[k, i, 3 + j] = -acc
+            it = query(arrays, BP[k, 0], BP[k, 1], BP[k, 2], warm[4 + k, 0], warm[4 + k, 1],
+                       qout)
+            warm[4 + k, 0] = qout[12]
+            warm[4 + k, 1] = qout[13]
+            dist = 0.0
+            vn = 0.0
+            for i in range(3):
+                BN[k, i] = qout[3 + i]
+                dist += (BP[k, i] - qout[i]) * qout[3 + i]
+                vn += BV[k, i] * qout[3 + i]
+            BS[k, B_DIST] = dist
+            BS[k, B_PEN_RATE] = -vn
+            BS[k, B_BEYOND] = qout[16]
+            BS[k, B_ITER] = it
+
+    @njit(cache=True)
     def evaluate_fused_nb(arrays, q, qd, prm, ctl, lam, work, warm):
         """One call for the hot path: ctl = (m_alpha, m_hs, mode, want_jac, do_kin,
         do_forces); every output lands in views of the flat ``work`` buffer (WORK_* layout),
@@ -281,9 +350,17 @@ def _kinematics_factory(query):
         J = work[O_J:O_J + 96].reshape((4, 3, 8))
         S = work[O_S:O_S + 4 * N_SC].reshape((4, N_SC))
         qout = work[O_QOUT:O_QOUT + 20]
+        BV = work[O_BV:O_BV + 12].reshape((4, 3))
+        BN = work[O_BN:O_BN + 12].reshape((4, 3))
+        BJ = work[O_BJ:O_BJ + 96].reshape((4, 3, 8))
+        BS = work[O_BS:O_BS + 4 * N_BS].reshape((4, N_BS))
+        body = prm[P_BK] > 0.0
         if ctl[4] > 0.5:
             contact_kinematics_nb(arrays, q, qd, prm, warm, rot, gl, P, V, Nn, Cc, T, L, J, S,
                                   qout, work[O_CQ:O_CQ + 32].reshape((4, 8)))
+            if body:
+                body_kinematics_nb(arrays, q, qd, prm, warm, rot, gl,
+                                   work[O_BP:O_BP + 12].reshape((4, 3)), BV, BN, BJ, BS, qout)
         if ctl[5] > 0.5:
             forces_nb(q, qd, prm, ctl[0], ctl[1], lam, int(ctl[2]), rot, gl, V, Nn, T, L, J, S,
                       work[O_Q:O_Q + 8], work[O_DQQ:O_DQQ + 64].reshape((8, 8)),
@@ -291,6 +368,10 @@ def _kinematics_factory(query):
                       work[O_DNQ:O_DNQ + 32].reshape((4, 8)),
                       work[O_DNQD:O_DNQD + 32].reshape((4, 8)),
                       work[O_W:O_W + 32].reshape((8, 4)), ctl[3] > 0.5)
+            if body:
+                body_forces_nb(prm, BV, BN, BJ, BS, work[O_Q:O_Q + 8],
+                               work[O_DQQ:O_DQQ + 64].reshape((8, 8)),
+                               work[O_DQQD:O_DQQD + 64].reshape((8, 8)), ctl[3] > 0.5)
 
     return evaluate_fused_nb
 
@@ -444,9 +525,68 @@ def forces_nb(q, qd, prm, m_alpha, m_hs, lam, mode, rot, gl, V, Nn, T, L, J, S,
 
 
 @njit(cache=True)
-def energy_nb(q, qd, prm, S, mode):
+def body_forces_nb(prm, BV, BN, BJ, BS, Q, dQq, dQqd, want_jac):
+    """Add the body contact points' normal and friction forces to Q (8,) and their main-term
+    Jacobians to dQ/dq, dQ/dqd (8, 8); BS[:, B_FORCE] gets the normal forces, N."""
+    kb, cb, mu = prm[P_BK], prm[P_BC], prm[P_BMU]
+    ve2 = prm[P_VEPS] * prm[P_VEPS]
+    f = np.zeros(3)
+    vt = np.zeros(3)
+    a3 = np.zeros((3, 3))
+    nj = np.zeros(8)
+    for k in range(N_BODY):
+        if BS[k, B_BEYOND] > 0.5:
+            BS[k, B_FORCE] = 0.0
+            continue
+        nk, dnp, dnr = normal_law_nb(-BS[k, B_DIST], BS[k, B_PEN_RATE], kb, cb, prm[P_RAMP],
+                                     prm[P_BLEND])
+        BS[k, B_FORCE] = nk
+        if nk <= 0.0 and dnp == 0.0 and dnr == 0.0:
+            continue
+        vn = 0.0
+        for i in range(3):
+            vn += BV[k, i] * BN[k, i]
+        vt2 = 0.0
+        for i in range(3):
+            vt[i] = BV[k, i] - vn * BN[k, i]
+            vt2 += vt[i] * vt[i]
+        vs = np.sqrt(vt2 + ve2)
+        # force per unit normal force: n - mu v_t / vs
+        for i in range(3):
+            f[i] = BN[k, i] - mu * vt[i] / vs
+        for j in range(8):
+            acc = 0.0
+            for i in range(3):
+                acc += BJ[k, i, j] * f[i] * nk
+            Q[j] += acc
+        if not want_jac:
+            continue
+        for j in range(8):
+            acc = 0.0
+            for i in range(3):
+                acc += BN[k, i] * BJ[k, i, j]
+            nj[j] = acc
+        # dN/dq = -dN/dpen n^T J (pen = -gap), dN/dqd = -dN/dpen_rate n^T J
+        for r in range(8):
+            col = 0.0
+            for i in range(3):
+                col += BJ[k, i, r] * f[i]
+            for j in range(8):
+                dQq[r, j] -= col * dnp * nj[j]
+                dQqd[r, j] -= col * dnr * nj[j]
+        # friction direction: d(v_t / vs)/dv = (P - v_t v_t^T / vs^2) / vs, P = I - n n^T
+        for i in range(3):
+            for m2 in range(3):
+                pij = (1.0 if i == m2 else 0.0) - BN[k, i] * BN[k, m2]
+                a3[i, m2] = -mu * nk * (pij - vt[i] * vt[m2] / (vs * vs)) / vs
+        _add_jt_a_j(BJ, k, a3, dQqd)
+
+
+@njit(cache=True)
+def energy_nb(q, qd, prm, S, mode, BS):
     """Total energy, J: kinetic (translation, rotation, alpha), gravity (z = 0), frame spring
-    and, for the compliant contact, the potential of the spring part of the normal law."""
+    and the potential of the spring part of the normal law of the compliant runner contacts
+    and of the body contact points."""
     gl = np.zeros((3, 4))
     g_local_nb(q[3:7], gl)
     e = 0.5 * prm[P_M] * (qd[0] * qd[0] + qd[1] * qd[1] + qd[2] * qd[2])
@@ -461,6 +601,11 @@ def energy_nb(q, qd, prm, S, mode):
         kn = prm[P_KN]
         for k in range(4):
             e += smooth_max0_integral_nb(kn * -S[k, S_DIST], prm[P_BLEND]) / kn
+    kb = prm[P_BK]
+    if kb > 0.0:
+        for k in range(N_BODY):
+            if BS[k, B_BEYOND] < 0.5:
+                e += smooth_max0_integral_nb(kb * -BS[k, B_DIST], prm[P_BLEND]) / kb
     return e
 
 
@@ -530,6 +675,8 @@ def param_vector(params: SledParams, contact_stiffness: float,
     prm[[P_KF, P_CF, P_TOE]] = params.frame_stiffness, params.frame_damping, params.toe_per_alpha
     prm[[P_KN, P_CN]] = contact_stiffness, contact_damping
     prm[[P_RAMP, P_BLEND, P_VEPS]] = PEN_RAMP, FORCE_BLEND, V_EPS
+    prm[[P_BX, P_BY, P_BZ]] = params.bumper_x, params.bumper_y, params.bumper_z
+    prm[[P_BK, P_BC, P_BMU]] = params.bumper_stiffness, params.bumper_damping, params.mu_body
     return prm
 
 
@@ -570,7 +717,7 @@ class SledModel:
                                                  and mesh is not None else surface,
                                                  surface_mode)
         self._kernel = kinematics_kernel(self.query)
-        self.warm = np.zeros((4, 2))
+        self.warm = np.zeros((4 + N_BODY, 2))  # (s, w) starts: runner ends, then body points
         self._cm_warm = np.zeros(2)
         # work buffers (no allocation in the hot path): named views of one flat array
         self._work = np.zeros(WORK_SIZE)
@@ -589,6 +736,7 @@ class SledModel:
         self._dQqd, self._Nf = view("DQQD", (8, 8)), view("NF", (4,))
         self._dNq, self._dNqd = view("DNQ", (4, 8)), view("DNQD", (4, 8))
         self._W, self._Cq = view("W", (8, 4)), view("CQ", (4, 8))
+        self._BP, self._BS = view("BP", (4, 3)), view("BS", (4, N_BS))
         self._ctl = np.zeros(6)
         self._kin_key: bytes | None = None
         self._force_key: tuple | None = None
@@ -600,7 +748,8 @@ class SledModel:
         q = np.asarray(q, dtype=np.float64)
         s, w = self._start_guess(q[:3])
         self.warm[:, 0], self.warm[:, 1] = s, w
-        self.warm[:, 1] += SY * self.params.b
+        self.warm[:4, 1] += SY * self.params.b
+        self.warm[4:, 1] += SY * self.params.bumper_y
         self._cm_warm[:] = s, w
         self._kin_key = None
         self._force_key = None
@@ -733,6 +882,20 @@ class SledModel:
         """Normal forces (4,) of the last evaluation, N (compliant law, or |lam|)."""
         return self._Nf.copy()
 
+    def body_contact(self) -> dict[str, np.ndarray]:
+        """Body contact points of the last evaluation (copies): ``points`` (4, 3) m in N,
+        ``gap`` (4,) m, ``force`` (4,) N normal force (zero without body contact)."""
+        bs = self._BS
+        return {"points": self._BP.copy(), "gap": bs[:, B_DIST].copy(),
+                "force": bs[:, B_FORCE].copy() if self.prm[P_BK] > 0.0 else np.zeros(4)}
+
+    def body_contact_extra(self) -> dict[str, float]:
+        """Per-step diagnostics of the body contact (last evaluation): ``wall_force`` (sum
+        of the body points' normal forces, N) and ``wall_contacts`` (points in contact)."""
+        force = self.body_contact()["force"]
+        return {"wall_force": float(force.sum()),
+                "wall_contacts": float(np.count_nonzero(force > 0.0))}
+
     def _check_lam(self, lam) -> None:
         if self.mode == MODE_BILATERAL and lam is None:
             raise ValueError("bilateral contact: pass lam (4,), the normal forces, N")
@@ -742,9 +905,9 @@ class SledModel:
         """Kinetic + gravity + frame spring (+ compliant contact spring) energy, J (z = 0)."""
         q = np.ascontiguousarray(q, dtype=np.float64)
         qd = np.ascontiguousarray(qd, dtype=np.float64)
-        if self.mode == MODE_COMPLIANT:
+        if self.mode == MODE_COMPLIANT or self.prm[P_BK] > 0.0:
             self._kin(q, qd)
-        return float(energy_nb(q, qd, self.prm, self._S, self.mode))
+        return float(energy_nb(q, qd, self.prm, self._S, self.mode, self._BS))
 
     def surface_point(self, x: np.ndarray, s0: float, w0: float) -> np.ndarray:
         """Closest-point query record (20,) of point x (3,) started at (s0, w0)."""
