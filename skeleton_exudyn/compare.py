@@ -47,14 +47,6 @@ def _wrap(angle: np.ndarray) -> np.ndarray:
     return np.arctan2(np.sin(angle), np.cos(angle))
 
 
-def _monotone(s: np.ndarray) -> np.ndarray:
-    """Indices where the station strictly increases (the speed-over-station curve)."""
-    s = np.asarray(s, dtype=float)
-    keep = np.ones(len(s), dtype=bool)
-    keep[1:] = s[1:] > np.maximum.accumulate(s)[:-1]
-    return np.nonzero(keep)[0]
-
-
 def run_cost(log: RunLog) -> dict[str, Any]:
     """Per-step cost, realtime factor and Newton iterations of one log (stepped rows only)."""
     wall = np.asarray(log["step_wall"][1:], dtype=float)
@@ -133,15 +125,14 @@ def compare_logs(a: RunLog, b: RunLog, labels: tuple[str, str] = ("A", "B")) -> 
         "roll_deg": _stats(dang[:, 2]),
         "lambda_sum_N": _stats(lam_b - lam_a),
     }
-    # speed over station: B's speed where A is, over the stations both reached
-    ia, ib = _monotone(a["s"]), _monotone(b["s"])
-    sa, sb = a["s"][ia], b["s"][ib]
-    lo, hi = max(sa[0], sb[0]), min(sa[-1], sb[-1])
+    # speed over station: both speeds where each first reaches the stations both reached
+    lo, hi = max(a["s"][0], b["s"][0]), min(np.max(a["s"]), np.max(b["s"]))
     if hi > lo:
-        sel = (sa >= lo) & (sa <= hi)
-        va = tm.speed(a["vel"])[ia][sel]
-        vb = np.interp(sa[sel], sb, tm.speed(b["vel"])[ib])
-        diffs["speed_on_station_mps"] = _stats(vb - va)
+        stations = np.linspace(lo, hi, max(2, int((hi - lo) / 0.5) + 1))
+        va = tm.at_stations(ta, a["s"], stations, tm.speed(a["vel"]))
+        vb = tm.at_stations(tb, b["s"], stations, tm.speed(b["vel"]))
+        ok = np.isfinite(va) & np.isfinite(vb)
+        diffs["speed_on_station_mps"] = _stats(vb[ok] - va[ok])
         common_s = [float(lo), float(hi)]
     else:
         common_s = None
@@ -198,10 +189,9 @@ def write_plots(log_a: str | Path, log_b: str | Path, out: str | Path,
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     figures = [
-        Figure("compare_path", "Path from above", "Fig. 5.4", 1, draw_path_xy),
-        Figure("compare_speed_station", "Speed over station", "Fig. 5.5", 1,
-               draw_speed_station),
-        Figure("compare_lambda_sum", "Normal-force sum over time", "Fig. 5.8", 1,
+        Figure("compare_path", "Path from above", "Fig. 5.1/5.2", 1, draw_path_xy),
+        Figure("compare_speed_station", "Speed over station", "", 1, draw_speed_station),
+        Figure("compare_lambda_sum", "Normal-force sum over time", "Fig. 5.4", 1,
                _draw_lambda_sum),
         Figure("compare_differences", "Differences B - A over time", "", 3,
                _draw_differences),

@@ -69,7 +69,7 @@ def test_known_offsets_different_steps_and_lengths(tmp_path):
     # speed over station: at station s, B (v0 = 10.5) is faster by sqrt(10.5^2 + 2 s) -
     # sqrt(10^2 + 2 s); largest at the start
     assert d["speed_on_station_mps"]["max"] == pytest.approx(0.5, abs=1e-9)
-    s_end = a["s"][a["s"] <= c["common_stations"][1]][-1]  # A's last station B reached
+    s_end = c["common_stations"][1]  # the last station both reached
     assert d["speed_on_station_mps"]["end"] == pytest.approx(
         np.sqrt(10.5 ** 2 + 2 * s_end) - np.sqrt(100 + 2 * s_end), abs=1e-5)
     split = (-10.5 + np.sqrt(10.5 ** 2 + 40)) - (-10 + np.sqrt(100 + 40))
