@@ -55,6 +55,7 @@ class RunLogWriter:
         self.result: dict[str, Any] = {}
         self.flush_every, self.flush_seconds = flush_every, flush_seconds
         self._rows: dict[str, list] = {k: [] for k in COLUMNS}
+        self._extra: dict[str, list[float]] = {}
         self._unflushed = 0
         self._last_flush = time.perf_counter()
         self.closed = False
@@ -86,6 +87,13 @@ class RunLogWriter:
         r["contact_s"].append(diag.contact_s)
         r["contact_u"].append(diag.contact_u)
         r["beyond_wall"].append(diag.beyond_wall)
+        n = len(r["t"])
+        for name, value in diag.extra.items():
+            col = self._extra.setdefault(name, [float("nan")] * (n - 1))
+            col.append(float(value))
+        for col in self._extra.values():
+            if len(col) < n:
+                col.append(float("nan"))
         self._unflushed += 1
         if (self._unflushed >= self.flush_every
                 or time.perf_counter() - self._last_flush > self.flush_seconds):
@@ -97,6 +105,8 @@ class RunLogWriter:
         for k, (shape, dt) in COLUMNS.items():
             rows = self._rows[k]
             out[k] = np.asarray(rows, dtype=dt).reshape((len(rows),) + shape)
+        for name, col in self._extra.items():
+            out[f"extra_{name}"] = np.asarray(col, dtype=float)
         return out
 
     def flush(self) -> None:

@@ -99,3 +99,17 @@ def test_a_run_cut_short_leaves_a_readable_log(tmp_path: Path) -> None:
     sess.interrupt()
     assert sess.close()["stop_reason"] == "interrupted"
     assert len(read_runlog(tmp_path / "run.npz")) == 31
+
+
+def test_extra_diagnostics_become_columns(tmp_path: Path) -> None:
+    writer = RunLogWriter(tmp_path / "x.npz", {"track": "test"})
+    stepper = SlidingPoint()
+    st, dg = stepper.reset()
+    writer.append(st, dg, 0.0, 0.0)
+    for j in range(3):
+        st, dg = stepper.step(0.0, 0.0)
+        dg.extra = {"tension": float(j)} if j else {}
+        writer.append(st, dg, 0.0, 0.0)
+    writer.close({})
+    col = read_runlog(tmp_path / "x.npz")["extra_tension"]
+    assert len(col) == 4 and np.isnan(col[:2]).all() and list(col[2:]) == [1.0, 2.0]
