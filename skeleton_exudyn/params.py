@@ -32,6 +32,10 @@ class SledParams:
         the frame on alpha (extension; 0 in the thesis).
     toe_per_alpha : effective runner steer angle per rad of alpha (extension: the bent runner
         carving; front contacts steer +toe, rear -toe; 0 in the thesis).
+    toe_from_input : share (0..1) of that steer angle driven by the athlete's input alone,
+        toe_per_alpha * M_alpha / frame_stiffness (the static twist the input causes), the
+        rest by the total alpha. 0: all passive; passive twist from load transfer then
+        steers the runners too (a destabilizing feedback in curves); 1: input only.
     m_alpha_max, m_hs_max : input limits, N m.
     bumper_x, bumper_y, bumper_z : body contact points (extension; off in the thesis) at
         (+-bumper_x, +-bumper_y, bumper_z) in frame B, m: the sides of the sled frame (its
@@ -66,6 +70,7 @@ class SledParams:
     frame_stiffness: float = 2.0e4
     frame_damping: float = 200.0
     toe_per_alpha: float = 6.98
+    toe_from_input: float = 0.0
     m_alpha_max: float = 100.0
     m_hs_max: float = 10.0
     bumper_x: float = 0.4
@@ -80,7 +85,8 @@ class SledParams:
                     "m_alpha_max", "m_hs_max", "lateral_saturation")
         nonneg = ("c", "iyy_scale", "ialpha_scale", "mu_front", "mu_rear", "cs_front",
                   "cs_rear", "cd", "frame_stiffness", "frame_damping", "toe_per_alpha",
-                  "bumper_x", "bumper_y", "bumper_stiffness", "bumper_damping", "mu_body")
+                  "bumper_x", "bumper_y", "bumper_stiffness", "bumper_damping", "mu_body",
+                  "toe_from_input")
         for name in positive:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
@@ -89,6 +95,8 @@ class SledParams:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be >= 0, got {v!r}")
+        if self.toe_from_input > 1.0:
+            raise ValueError(f"toe_from_input must be in [0, 1], got {self.toe_from_input!r}")
         if not np.isfinite(self.bumper_z):
             raise ValueError(f"bumper_z must be finite, got {self.bumper_z!r}")
         if self.frontal_area is not None and not self.frontal_area > 0:

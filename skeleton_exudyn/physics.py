@@ -57,8 +57,8 @@ SAT_BLEND = 0.1     # fraction of the lateral saturation bound used for its C1 b
 # parameter vector layout of the kernels
 (P_M, P_G, P_IXX, P_IYY, P_IZZ, P_IA, P_A, P_B, P_C, P_MUF, P_MUR, P_CSF, P_CSR, P_SAT,
  P_DRAG, P_KF, P_CF, P_TOE, P_KN, P_CN, P_RAMP, P_BLEND, P_VEPS, P_BX, P_BY, P_BZ, P_BK, P_BC,
- P_BMU) = range(29)
-N_PRM = 29
+ P_BMU, P_TOEIN, P_STEER) = range(31)
+N_PRM = 31
 
 # per-contact scalar layout (S array, (4, N_SC))
 (S_DIST, S_S, S_W, S_U, S_BEYOND, S_DELTA, S_VLONG, S_VLAT, S_ITER, S_PEN_RATE) = range(10)
@@ -244,7 +244,10 @@ def _kinematics_factory(query):
             warm[k, 0] = qout[12]
             warm[k, 1] = qout[13]
             # runner direction: body x' turned by psi about z', projected on the tangent plane
-            psi = toe * alpha if k < 2 else -toe * alpha
+            # effective steer: toe times the twist, passive (alpha) and/or the input's static
+            # twist M_alpha / k_frame (P_STEER, set per evaluation), shares 1 - f and f
+            twist = (1.0 - prm[P_TOEIN]) * alpha + prm[P_TOEIN] * prm[P_STEER]
+            psi = toe * twist if k < 2 else -toe * twist
             cp, sp = np.cos(psi), np.sin(psi)
             dn = 0.0
             for i in range(3):
@@ -514,7 +517,8 @@ def forces_nb(q, qd, prm, m_alpha, m_hs, lam, mode, rot, gl, V, Nn, T, L, J, S,
             for j in range(4):
                 dphi = Nn[k, 0] * gg[0, j] + Nn[k, 1] * gg[1, j] + Nn[k, 2] * gg[2, j]
                 dQq[r, 3 + j] += acc * dphi
-            dQq[r, 7] += acc * (prm[P_TOE] if k < 2 else -prm[P_TOE])
+            dtoe = prm[P_TOE] * (1.0 - prm[P_TOEIN])
+            dQq[r, 7] += acc * (dtoe if k < 2 else -dtoe)
         # velocity dependence of the friction directions: d delta/dv and d sg/dv
         v2 = vlong * vlong + vlat * vlat + 1e-12
         for i in range(3):
@@ -677,6 +681,7 @@ def param_vector(params: SledParams, contact_stiffness: float,
     prm[[P_RAMP, P_BLEND, P_VEPS]] = PEN_RAMP, FORCE_BLEND, V_EPS
     prm[[P_BX, P_BY, P_BZ]] = params.bumper_x, params.bumper_y, params.bumper_z
     prm[[P_BK, P_BC, P_BMU]] = params.bumper_stiffness, params.bumper_damping, params.mu_body
+    prm[P_TOEIN] = params.toe_from_input
     return prm
 
 
@@ -789,6 +794,13 @@ class SledModel:
         do_kin = kin_key != self._kin_key
         if not do_kin and key == self._force_key:
             return
+        steer = (m_alpha / self.params.frame_stiffness
+                 if self.params.frame_stiffness > 0.0 and self.prm[P_TOEIN] > 0.0 else 0.0)
+        if steer != self.prm[P_STEER]:
+            # the runner directions follow the input: kinematics must be evaluated again
+            self.prm[P_STEER] = steer
+            self._kin_key = None
+            do_kin = True
         ctl = self._ctl
         ctl[0], ctl[1], ctl[2] = m_alpha, m_hs, self.mode
         ctl[3], ctl[4], ctl[5] = float(want_jac), float(do_kin), 1.0

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from test_physics_forces import _tangent_projector
-from test_physics_geometry import _perturb, trough_surface
+from test_physics_geometry import _perturb, random_state, trough_surface
 
 import skeleton_exudyn.exudyn_backend as backend
 from skeleton_exudyn.kinematics import rotation
@@ -143,3 +143,41 @@ def test_sled_pushed_sideways_into_the_wall_bounces_off_upright(monkeypatch, v_l
     e = np.array(energy)
     assert np.all(np.diff(e) < 5e-4 * abs(e[0]))
     assert e[-1] < e[0] - 0.2 * abs(e[0])          # the impact and sliding dissipate
+
+
+def test_input_driven_toe_turns_the_runners_by_the_inputs_static_twist():
+    """toe_from_input = 1: the runner directions turn by +-toe M_alpha / k_frame (front +,
+    rear -) whatever alpha is; 0: by +-toe alpha (passive), whatever the input."""
+    surf = trough_surface(0.0)
+    q = np.array([30.0, 0.0, 0.124, 1.0, 0.0, 0.0, 0.0, 0.004])
+    qd = np.array([10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    for share in (0.0, 1.0):
+        p = SledParams(toe_from_input=share)
+        model = SledModel(p, surf)
+        model.reset_warm(q)
+        m_alpha = 60.0
+        model.evaluate(q, qd, m_alpha, 0.0)
+        t = model._T.copy()
+        yaw = np.arctan2(t[:, 1], t[:, 0])
+        twist = m_alpha / p.frame_stiffness if share else q[7]
+        np.testing.assert_allclose(yaw, p.toe_per_alpha * twist * np.array([1, 1, -1, -1]),
+                                   atol=1e-9)
+    with pytest.raises(ValueError, match="toe_from_input"):
+        SledParams(toe_from_input=1.5)
+
+
+@pytest.mark.parametrize("share", [0.0, 1.0])
+def test_force_jacobians_with_input_driven_toe_match_finite_differences(share):
+    rng = np.random.default_rng(22)
+    surf = trough_surface()
+    model = SledModel(SledParams(toe_from_input=share), surf)
+    q, qd = random_state(rng, surf, model)
+    args = (40.0, 5.0)
+    dq, _ = model.force_jacobians(q, qd, *args)
+    h = 1e-6
+    fd_q = np.column_stack([(model.generalized_forces(_perturb(q, j, h), qd, *args)
+                             - model.generalized_forces(_perturb(q, j, -h), qd, *args)) / (2 * h)
+                            for j in range(8)])
+    # the alpha column: passive toe turns the friction with alpha, input-driven toe does not
+    np.testing.assert_allclose(dq[:, 7], fd_q[:, 7], rtol=0.02,
+                               atol=0.02 * np.abs(fd_q[:, 7]).max() + 1e-6)
