@@ -226,9 +226,7 @@ def compare_scene(scene_path: str | Path, out: str | Path | None = None, *,
             track = load_scene_track(scene, progress=progress)
         path = out / f"{base.name}_{backend}.npz"
         result = run_scene(scene, out=path, progress=progress, track=track)
-        if isinstance(result, tuple):  # (result, log path)
-            result, path = result
-        logs.append(Path(result.get("log", path)))
+        logs.append(Path(result["log"]))
     comparison = compare_logs(read_runlog(logs[0]), read_runlog(logs[1]), BACKENDS)
     comparison["plots"] = write_plots(logs[0], logs[1], out, BACKENDS, track=track)
     comparison["scene"] = base.name
