@@ -28,14 +28,15 @@ from .stepping import SledState, StepDiagnostics, Stepper
 
 def load_scene_track(scene: Scene, *, progress: bool = True):
     """Load (build or read from cache) the scene's track; unknown tracks are a SceneError."""
-    from track_builder.track import load_track
+    from track_builder.track import load_track, resolve_track_path, shipped_tracks
 
     where = str(scene.path or "<scene>")
     try:
-        track = load_track(scene.track, progress=progress)
-    except FileNotFoundError as e:
-        raise SceneError(where, "scene.track", "a shipped track name or an existing track "
-                         "spec file", scene.track) from e
+        resolve_track_path(scene.track)
+    except (FileNotFoundError, ValueError) as e:
+        raise SceneError(where, "scene.track", f"a shipped track name {shipped_tracks()} or "
+                         "an existing track spec file", scene.track) from e
+    track = load_track(scene.track, progress=progress)
     lo, hi = float(track.grid.s[0]), float(track.finish_station)
     if not lo <= scene.start.station < hi:
         raise SceneError(where, "start.station", f"a station on the track in [{lo:.1f}, "

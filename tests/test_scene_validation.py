@@ -119,3 +119,17 @@ def test_shipped_scenes_are_valid() -> None:
     assert files, "no scenes shipped"
     for f in files:
         load_scene(f)
+
+
+def test_unknown_track_and_start_beyond_the_track_are_refused(tmp_path: Path) -> None:
+    from skeleton_exudyn.runner import load_scene_track
+
+    path = write(tmp_path, "[scene]\ntrack = 'atlantis'\n")
+    with pytest.raises(SceneError) as info:
+        load_scene_track(load_scene(path), progress=False)
+    assert info.value.field == "scene.track" and str(path) in str(info.value)
+    path = write(tmp_path, "[scene]\ntrack = 'straight_incline'\n[start]\nstation = 5000.0\n")
+    with pytest.raises(SceneError) as info:
+        load_scene_track(load_scene(path), progress=False)
+    assert info.value.field == "start.station" and "5000" in str(info.value)
+    assert not list(tmp_path.glob("*.npz"))  # nothing written
