@@ -14,22 +14,29 @@ every step. Exudyn's renderer is never started and it writes no files.
 from __future__ import annotations
 
 import contextlib
-import math
 import os
 import sys
 import time
 
 import numpy as np
 
-from .errors import LeftTrack, NonFiniteState, SolverFailure
+from track_builder.surface import OUT_DIST, OUT_S, OUT_U
+
+from .errors import NonFiniteState, SolverFailure
 from .kinematics import g_global_nb
 from .params import SledParams
-from .physics import S_BEYOND, S_DELTA, S_DIST, S_ITER, S_S, S_U, SledModel, initial_state
+from .physics import (
+    S_BEYOND,
+    S_DELTA,
+    S_DIST,
+    S_ITER,
+    S_S,
+    S_U,
+    check_step,
+    initial_state,
+    model_for_solver,
+)
 from .stepping import SledState, StepDiagnostics
-
-OUT_S, OUT_U, OUT_DIST = 12, 14, 15  # fields of the surface query record
-MAX_CM_DISTANCE = 1.0  # m: centre of mass farther than this from the surface = left the track
-MIN_UPRIGHT = 0.5  # cos of the largest angle between body z' and the surface normal (60 deg)
 
 
 @contextlib.contextmanager
@@ -87,20 +94,10 @@ class ExudynStepper:
 
     def __init__(self, surface, params: SledParams, start, solver, *, mesh=None,
                  finish_station: float | None = None) -> None:
-        if solver.contact not in ("compliant", "bilateral"):
-            raise ValueError(f"solver.contact must be compliant or bilateral: {solver.contact!r}")
-        if solver.friction_lambda not in ("last_step", "iterate"):
-            raise ValueError("solver.friction_lambda must be 'last_step' or 'iterate', got "
-                             f"{solver.friction_lambda!r}")
-        if not solver.dt > 0:
-            raise ValueError(f"solver.dt must be > 0, got {solver.dt!r}")
         self.surface, self.params, self.start, self.solver = surface, params, start, solver
         self.mesh, self.finish_station = mesh, finish_station
         self.dt = float(solver.dt)
-        self.model = SledModel(params, surface, contact=solver.contact,
-                               surface_mode=solver.surface, mesh=mesh,
-                               contact_stiffness=solver.contact_stiffness,
-                               contact_damping=solver.contact_damping)
+        self.model = model_for_solver(params, surface, solver, mesh)
         self.bilateral = solver.contact == "bilateral"
         self.use_iterate = self.bilateral and solver.friction_lambda == "iterate"
         self._m_alpha = 0.0
@@ -255,27 +252,8 @@ class ExudynStepper:
                                u=float(cm[OUT_U]), contact_s=sc[:, S_S].copy(),
                                contact_u=sc[:, S_U].copy(), gap=sc[:, S_DIST].copy(),
                                beyond_wall=beyond, extra=extra)
-        self._check(q, qd, beyond, cm, diag)
+        check_step(q, qd, diag.lam, diag.energy, beyond, cm, self._t, diag.s)
         return diag
-
-    def _check(self, q, qd, beyond, cm, diag) -> None:
-        total = float(q @ q + qd @ qd + diag.lam @ diag.lam + diag.energy)
-        if not math.isfinite(total):
-            raise NonFiniteState("state or normal forces not finite", self._t, diag.s)
-        if beyond.any():
-            k = int(np.argmax(beyond)) + 1
-            raise LeftTrack(f"contact {k} beyond the wall top", self._t, diag.s)
-        e0, e1, e2, e3 = q[3], q[4], q[5], q[6]
-        # body z' (third column of R) against the surface normal under the centre of mass
-        tilt = (2.0 * (e1 * e3 + e0 * e2) * cm[3] + 2.0 * (e2 * e3 - e0 * e1) * cm[4]
-                + (e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3) * cm[5])
-        if tilt < MIN_UPRIGHT:
-            deg = math.degrees(math.acos(max(-1.0, tilt)))
-            raise LeftTrack(f"sled overturned (body z' {deg:.0f} deg from the surface normal)",
-                            self._t, diag.s)
-        if not abs(cm[OUT_DIST]) <= MAX_CM_DISTANCE:
-            raise LeftTrack(f"centre of mass {cm[OUT_DIST]:.2f} m from the surface", self._t,
-                            diag.s)
 
     # -- Stepper -------------------------------------------------------------
     def reset(self) -> tuple[SledState, StepDiagnostics]:

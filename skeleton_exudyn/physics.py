@@ -41,6 +41,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from track_builder.surface import OUT_DIST
+
+from .errors import LeftTrack, NonFiniteState
 from .kinematics import g_global_nb, g_local_nb, rotation_nb
 from .params import G, SledParams
 
@@ -152,6 +155,44 @@ def _cross(a, b, out):
     out[1] = a[2] * b[0] - a[0] * b[2]
     out[2] = a[0] * b[1] - a[1] * b[0]
 
+@njit(cache=True)
+def _point_kinematics(q, qd, rot, gl, wb, bk, dbk, tmp, mt, p, v, jac):
+    """Position p, velocity v and Jacobian jac = dp/dq (3, 8) of the body point b (frame B).
+
+    p = r + R b; v = r_dot + R (w_B x b + b' alpha_dot); jac = [I3, -R b~ G_l, R b'] with
+    dbk = b' = db/dalpha (zero for points that do not move with alpha). tmp, mt: buffers.
+    """
+    _cross(wb, bk, tmp)
+    for i in range(3):
+        tmp[i] += dbk[i] * qd[7]
+    for i in range(3):
+        pi = q[i]
+        vi = qd[i]
+        for j in range(3):
+            pi += rot[i, j] * bk[j]
+            vi += rot[i, j] * tmp[j]
+        p[i] = pi
+        v[i] = vi
+    # b~ G_l: rows (b~)_i . G_l columns; b~ = [[0,-b2,b1],[b2,0,-b0],[-b1,b0,0]]
+    for j in range(4):
+        mt[0, j] = -bk[2] * gl[1, j] + bk[1] * gl[2, j]
+        mt[1, j] = bk[2] * gl[0, j] - bk[0] * gl[2, j]
+        mt[2, j] = -bk[1] * gl[0, j] + bk[0] * gl[1, j]
+    for i in range(3):
+        for j in range(8):
+            jac[i, j] = 0.0
+        jac[i, i] = 1.0
+        for j in range(4):
+            acc = 0.0
+            for m in range(3):
+                acc += rot[i, m] * mt[m, j]
+            jac[i, 3 + j] = -acc
+        acc = 0.0
+        for m in range(3):
+            acc += rot[i, m] * dbk[m]
+        jac[i, 7] = acc
+
+
 
 _KERNELS: dict = {}
 
@@ -203,37 +244,7 @@ def _kinematics_factory(query):
             dbk[0] = -0.5 * sx * a * sa
             dbk[1] = 0.0
             dbk[2] = 0.5 * sz * a * ca
-            # p = r + R b ; v = r_dot + R (w_B x b + b' alpha_dot)
-            _cross(wb, bk, tmp)
-            for i in range(3):
-                tmp[i] += dbk[i] * qd[7]
-            for i in range(3):
-                pi = q[i]
-                vi = qd[i]
-                for j in range(3):
-                    pi += rot[i, j] * bk[j]
-                    vi += rot[i, j] * tmp[j]
-                P[k, i] = pi
-                V[k, i] = vi
-            # J = [I3, -R b~ G_l, R b']
-            # b~ G_l: rows (b~)_i . G_l columns; b~ = [[0,-b2,b1],[b2,0,-b0],[-b1,b0,0]]
-            for j in range(4):
-                mt[0, j] = -bk[2] * gl[1, j] + bk[1] * gl[2, j]
-                mt[1, j] = bk[2] * gl[0, j] - bk[0] * gl[2, j]
-                mt[2, j] = -bk[1] * gl[0, j] + bk[0] * gl[1, j]
-            for i in range(3):
-                for j in range(8):
-                    J[k, i, j] = 0.0
-                J[k, i, i] = 1.0
-                for j in range(4):
-                    acc = 0.0
-                    for m in range(3):
-                        acc += rot[i, m] * mt[m, j]
-                    J[k, i, 3 + j] = -acc
-                acc = 0.0
-                for m in range(3):
-                    acc += rot[i, m] * dbk[m]
-                J[k, i, 7] = acc
+            _point_kinematics(q, qd, rot, gl, wb, bk, dbk, tmp, mt, P[k], V[k], J[k])
             it = query(arrays, P[k, 0], P[k, 1], P[k, 2], warm[k, 0], warm[k, 1], qout)
             dist = 0.0
             for i in range(3):
@@ -294,34 +305,14 @@ def _kinematics_factory(query):
                 acc += gl[i, j] * qd[3 + j]
             wb[i] = acc
         bk = np.zeros(3)
+        zero3 = np.zeros(3)  # body points do not move with alpha
         tmp = np.zeros(3)
         mt = np.zeros((3, 4))
         for k in range(N_BODY):
             bk[0] = SX[k] * prm[P_BX]
             bk[1] = SY[k] * prm[P_BY]
             bk[2] = prm[P_BZ]
-            _cross(wb, bk, tmp)
-            for i in range(3):
-                pi = q[i]
-                vi = qd[i]
-                for j in range(3):
-                    pi += rot[i, j] * bk[j]
-                    vi += rot[i, j] * tmp[j]
-                BP[k, i] = pi
-                BV[k, i] = vi
-            for j in range(4):
-                mt[0, j] = -bk[2] * gl[1, j] + bk[1] * gl[2, j]
-                mt[1, j] = bk[2] * gl[0, j] - bk[0] * gl[2, j]
-                mt[2, j] = -bk[1] * gl[0, j] + bk[0] * gl[1, j]
-            for i in range(3):
-                for j in range(8):
-                    BJ[k, i, j] = 0.0
-                BJ[k, i, i] = 1.0
-                for j in range(4):
-                    acc = 0.0
-                    for m in range(3):
-                        acc += rot[i, m] * mt[m, j]
-                    BJ[k, i, 3 + j] = -acc
+            _point_kinematics(q, qd, rot, gl, wb, bk, zero3, tmp, mt, BP[k], BV[k], BJ[k])
             it = query(arrays, BP[k, 0], BP[k, 1], BP[k, 2], warm[4 + k, 0], warm[4 + k, 1],
                        qout)
             warm[4 + k, 0] = qout[12]
@@ -1072,3 +1063,49 @@ def _grid_point(grid, s: float, w: float) -> np.ndarray:
     p = grid.points
     return ((1 - fs) * ((1 - fw) * p[ks, iw] + fw * p[ks, iw + 1])
             + fs * ((1 - fw) * p[ks + 1, iw] + fw * p[ks + 1, iw + 1]))
+
+
+MAX_CM_DISTANCE = 1.0  # m: centre of mass farther than this from the surface = left the track
+MIN_UPRIGHT = 0.5  # cos of the largest angle between body z' and the surface normal (60 deg)
+
+
+def model_for_solver(params: SledParams, surface, solver, mesh=None) -> SledModel:
+    """The sled model a stepper runs for a scene's ``[solver]`` table (validated here once).
+
+    solver : SolverSpec (contact, surface, contact law, friction_lambda, dt > 0 s).
+    """
+    if solver.contact not in ("compliant", "bilateral"):
+        raise ValueError(f"solver.contact must be compliant or bilateral: {solver.contact!r}")
+    if solver.friction_lambda not in ("last_step", "iterate"):
+        raise ValueError("solver.friction_lambda must be 'last_step' or 'iterate', got "
+                         f"{solver.friction_lambda!r}")
+    if not (np.isfinite(solver.dt) and solver.dt > 0):
+        raise ValueError(f"solver.dt must be > 0, got {solver.dt!r}")
+    return SledModel(params, surface, contact=solver.contact, surface_mode=solver.surface,
+                     mesh=mesh, contact_stiffness=solver.contact_stiffness,
+                     contact_damping=solver.contact_damping)
+
+
+def check_step(q: np.ndarray, qd: np.ndarray, lam: np.ndarray, energy: float,
+               beyond: np.ndarray, cm: np.ndarray, t: float, s: float) -> None:
+    """The stop rules both backends apply after a step (raise PhysicsError subclasses).
+
+    Non-finite state or forces; a contact past the wall top; body z' more than 60 deg from
+    the surface normal under the centre of mass (overturned); the centre of mass more than
+    MAX_CM_DISTANCE m from the surface. cm : surface query record of the centre of mass.
+    """
+    total = float(q @ q + qd @ qd + lam @ lam + energy)
+    if not np.isfinite(total):
+        raise NonFiniteState("state or normal forces not finite", t, s)
+    if beyond.any():
+        k = int(np.argmax(beyond)) + 1
+        raise LeftTrack(f"contact {k} beyond the wall top", t, s)
+    e0, e1, e2, e3 = q[3], q[4], q[5], q[6]
+    # body z' (third column of R) against the surface normal under the centre of mass
+    tilt = (2.0 * (e1 * e3 + e0 * e2) * cm[3] + 2.0 * (e2 * e3 - e0 * e1) * cm[4]
+            + (e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3) * cm[5])
+    if tilt < MIN_UPRIGHT:
+        deg = float(np.degrees(np.arccos(max(-1.0, tilt))))
+        raise LeftTrack(f"sled overturned (body z' {deg:.0f} deg from the surface normal)", t, s)
+    if not abs(cm[OUT_DIST]) <= MAX_CM_DISTANCE:
+        raise LeftTrack(f"centre of mass {cm[OUT_DIST]:.2f} m from the surface", t, s)

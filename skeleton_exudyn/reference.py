@@ -62,11 +62,22 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from track_builder.surface import OUT_DIST, OUT_S, OUT_U
+
 from .errors import NonFiniteState, SolverFailure
-from .exudyn_backend import OUT_DIST, OUT_S, OUT_U, ExudynStepper
 from .kinematics import g_global_nb
 from .params import G, SledParams
-from .physics import S_BEYOND, S_DELTA, S_DIST, S_S, S_U, SledModel, initial_state
+from .physics import (
+    S_BEYOND,
+    S_DELTA,
+    S_DIST,
+    S_S,
+    S_U,
+    SledModel,
+    check_step,
+    initial_state,
+    model_for_solver,
+)
 from .rigidbody import (
     ALPHA,
     EP,
@@ -472,17 +483,10 @@ class ReferenceStepper:
 
     def __init__(self, surface, params: SledParams, start, solver, *, mesh=None,
                  finish_station: float | None = None) -> None:
-        if solver.contact not in ("compliant", "bilateral"):
-            raise ValueError(f"solver.contact must be compliant or bilateral: {solver.contact!r}")
-        if not (np.isfinite(solver.dt) and solver.dt > 0):
-            raise ValueError(f"solver.dt must be > 0, got {solver.dt!r}")
         self.surface, self.params, self.start, self.solver = surface, params, start, solver
         self.mesh, self.finish_station = mesh, finish_station
         self.dt = float(solver.dt)
-        self.model = SledModel(params, surface, contact=solver.contact,
-                               surface_mode=solver.surface, mesh=mesh,
-                               contact_stiffness=solver.contact_stiffness,
-                               contact_damping=solver.contact_damping)
+        self.model = model_for_solver(params, surface, solver, mesh)
         self.dae = SledDAE(self.model)
         extra = dict(solver.extra or {})
         self.integrator = GeneralizedAlpha(
@@ -559,5 +563,5 @@ class ReferenceStepper:
                                gap=sc[:, S_DIST].copy(), beyond_wall=beyond, extra=extra)
         # the same stop rules as the product backend (non-finite, beyond the wall top,
         # overturned, centre of mass off the surface): one definition, not a copy
-        ExudynStepper._check(self, q, qd, beyond, cm, diag)
+        check_step(q, qd, diag.lam, diag.energy, beyond, cm, self._t, diag.s)
         return diag
