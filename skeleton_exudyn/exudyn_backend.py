@@ -252,7 +252,8 @@ class ExudynStepper:
                                u=float(cm[OUT_U]), contact_s=sc[:, S_S].copy(),
                                contact_u=sc[:, S_U].copy(), gap=sc[:, S_DIST].copy(),
                                beyond_wall=beyond, extra=extra)
-        check_step(q, qd, diag.lam, diag.energy, beyond, cm, self._t, diag.s)
+        check_step(q, qd, diag.lam, diag.energy, beyond, cm, m.contact_normals(), self._t,
+                   diag.s)
         return diag
 
     # -- Stepper -------------------------------------------------------------

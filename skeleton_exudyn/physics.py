@@ -881,6 +881,10 @@ class SledModel:
         """Per-contact scalars (4, N_SC) of the last kinematics evaluation (a view; S_* layout)."""
         return self._S
 
+    def contact_normals(self) -> np.ndarray:
+        """Surface normals (4, 3) at the runners' closest points, last evaluation (a copy)."""
+        return self._work[O_N:O_N + 12].reshape((4, 3)).copy()
+
     def normal_force_values(self) -> np.ndarray:
         """Normal forces (4,) of the last evaluation, N (compliant law, or |lam|)."""
         return self._Nf.copy()
@@ -1087,12 +1091,16 @@ def model_for_solver(params: SledParams, surface, solver, mesh=None) -> SledMode
 
 
 def check_step(q: np.ndarray, qd: np.ndarray, lam: np.ndarray, energy: float,
-               beyond: np.ndarray, cm: np.ndarray, t: float, s: float) -> None:
+               beyond: np.ndarray, cm: np.ndarray, normals: np.ndarray, t: float,
+               s: float) -> None:
     """The stop rules both backends apply after a step (raise PhysicsError subclasses).
 
     Non-finite state or forces; a contact past the wall top; body z' more than 60 deg from
-    the surface normal under the centre of mass (overturned); the centre of mass more than
-    MAX_CM_DISTANCE m from the surface. cm : surface query record of the centre of mass.
+    the mean surface normal under the four runners (overturned); the centre of mass more
+    than MAX_CM_DISTANCE m from the surface. cm : surface query record of the centre of
+    mass; normals : (4, 3) normals at the runners' closest points. The runners' normals, not
+    the one under the centre of mass: next to a straight's vertical side wall the point
+    closest to the centre of mass can be on the wall while the sled sits upright on the floor.
     """
     total = float(q @ q + qd @ qd + lam @ lam + energy)
     if not np.isfinite(total):
@@ -1101,11 +1109,13 @@ def check_step(q: np.ndarray, qd: np.ndarray, lam: np.ndarray, energy: float,
         k = int(np.argmax(beyond)) + 1
         raise LeftTrack(f"contact {k} beyond the wall top", t, s)
     e0, e1, e2, e3 = q[3], q[4], q[5], q[6]
-    # body z' (third column of R) against the surface normal under the centre of mass
-    tilt = (2.0 * (e1 * e3 + e0 * e2) * cm[3] + 2.0 * (e2 * e3 - e0 * e1) * cm[4]
-            + (e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3) * cm[5])
+    zb = np.array([2.0 * (e1 * e3 + e0 * e2), 2.0 * (e2 * e3 - e0 * e1),
+                   e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3])  # body z' (third column of R)
+    n = normals.sum(axis=0)
+    tilt = float(zb @ n) / max(float(np.linalg.norm(n)), 1e-12)
     if tilt < MIN_UPRIGHT:
         deg = float(np.degrees(np.arccos(max(-1.0, tilt))))
-        raise LeftTrack(f"sled overturned (body z' {deg:.0f} deg from the surface normal)", t, s)
+        raise LeftTrack(f"sled overturned (body z' {deg:.0f} deg from the surface normal "
+                        "under the runners)", t, s)
     if not abs(cm[OUT_DIST]) <= MAX_CM_DISTANCE:
         raise LeftTrack(f"centre of mass {cm[OUT_DIST]:.2f} m from the surface", t, s)

@@ -563,5 +563,6 @@ class ReferenceStepper:
                                gap=sc[:, S_DIST].copy(), beyond_wall=beyond, extra=extra)
         # the same stop rules as the product backend (non-finite, beyond the wall top,
         # overturned, centre of mass off the surface): one definition, not a copy
-        check_step(q, qd, diag.lam, diag.energy, beyond, cm, self._t, diag.s)
+        check_step(q, qd, diag.lam, diag.energy, beyond, cm, m.contact_normals(), self._t,
+                   diag.s)
         return diag
