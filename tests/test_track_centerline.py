@@ -176,9 +176,9 @@ def test_default_clothoid_rule_gives_the_target_roll_rate():
         assert v * np.max(np.abs(np.gradient(bank, f * lc2))) > 1.5
 
 
-def test_park_city_roll_rate_at_most_1_5(park):
+def test_park_city_roll_rate_within_its_bound(park):
     rate, at = max_roll_rate(park)
-    assert rate <= 1.5 * 1.005
+    assert rate <= park.spec.max_roll_rate * 1.005
     assert park.s0 <= at <= park.s_end
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import math
 from pathlib import Path
 
 import numpy as np
@@ -85,6 +86,7 @@ def test_unknown_keys(path, value, field):
     (("track", "name"), 3, "track.name"),
     (("track", "station0"), "0", "track.station0"),
     (("track", "origin"), [1.0], "track.origin"),
+    (("track", "max_roll_rate"), "fast", "track.max_roll_rate"),
     (("segment", 1, "section"), 3, "segment[1].section"),
     (("segment", 1, "section"), "photo", "segment[1].section"),
     (("segment",), {"kind": "straight"}, "segment"),
@@ -103,6 +105,7 @@ def test_wrong_types(path, value, field):
     (("segment", 1, "wall_height"), 0.5, "segment[1].wall_height"),
     (("segment", 1, "clothoid_in"), -1.0, "segment[1].clothoid_in"),
     (("segment", 1, "clothoid_out"), 0.0, "segment[1].clothoid_out"),
+    (("track", "max_roll_rate"), 0.0, "track.max_roll_rate"),
 ])
 def test_non_positive_values(path, value, field):
     expect_error(spec_with(path, value), field)
@@ -291,3 +294,17 @@ def test_shipped_specs_valid(name):
     spec = load_spec(TRACKS / f"{name}.toml")
     assert spec.name == name
     assert spec.normalized_json() == load_spec(TRACKS / f"{name}.toml").normalized_json()
+
+
+def test_max_roll_rate_sets_the_default_clothoid_rule():
+    from track_builder.centerline import default_clothoid_length
+
+    base = parse_spec(spec_with(("segment", 1, "design_speed"), 26.0))
+    fast = spec_with(("segment", 1, "design_speed"), 26.0)
+    fast["track"]["max_roll_rate"] = 2.0
+    fast = parse_spec(fast)
+    r = base.segments[1].radius
+    assert base.max_roll_rate == 1.5 and fast.max_roll_rate == 2.0
+    assert fast.segments[1].clothoid_in < base.segments[1].clothoid_in
+    assert fast.segments[1].clothoid_in == pytest.approx(
+        default_clothoid_length(r, 26.0, math.atan(20.0 / 300.0), max_rate=2.0), abs=1e-9)

@@ -10,6 +10,7 @@ along the profile line, i.e. the length of its horizontal projection, as in road
     finish_station = 1335.0     # finish line (default: end of the line)
     heading0 = 0.0              # direction of the first segment, degrees from +X (default 0)
     origin = [0.0, 0.0]         # X, Y of the first point (default 0, 0)
+    max_roll_rate = 1.5         # rad/s, the default clothoid rule's bound (default 1.5)
 
     [[segment]]                 # segments in order; straight, curve, straight, ..., straight
     kind = "straight"
@@ -35,7 +36,8 @@ along the profile line, i.e. the length of its horizontal projection, as in road
     station = 50.0
 
 Default clothoid length: long enough that a sled at the design speed is asked a roll rate of
-at most 1.5 rad/s (:func:`track_builder.centerline.default_clothoid_length`).
+at most ``max_roll_rate`` (1.5 rad/s unless the track sets it) and that it takes at least
+1.2 s at the design speed (:func:`track_builder.centerline.default_clothoid_length`).
 
 The ``csv`` of a curve is an ImageJ results table of marked points (columns ``X``, ``Y`` in
 pixels, image y downward, and ``Slice`` or ``Frame`` numbering the video frames); every frame
@@ -67,7 +69,8 @@ else:  # pragma: no cover
 
 N_MARKED = 20  # marked points per video frame (thesis section 2.1.2)
 
-_TRACK_KEYS = {"name", "station0", "start_station", "finish_station", "heading0", "origin"}
+_TRACK_KEYS = {"name", "station0", "start_station", "finish_station", "heading0", "origin",
+               "max_roll_rate"}
 _STRAIGHT_KEYS = {"kind", "length", "name"}
 _CURVE_KEYS = {"kind", "length", "name", "radius", "direction", "clothoid_in", "clothoid_out",
                "design_speed", "wall_height", "section"}
@@ -127,6 +130,7 @@ class TrackSpec:
     segments: tuple[SegmentSpec, ...]
     elevation: tuple[tuple[float, float], ...]
     timing: tuple[tuple[str, float], ...]
+    max_roll_rate: float = 1.5  # rad/s, bound of the default clothoid rule
 
     @property
     def length(self) -> float:
@@ -240,6 +244,7 @@ def parse_spec(data: dict, file: str = "<spec>", base_dir: Path | None = None) -
     start = c.number(t, "start_station", "track", default=35.0)
     finish = c.number(t, "finish_station", "track")
     heading0 = math.radians(c.number(t, "heading0", "track", default=0.0))
+    max_rate = c.number(t, "max_roll_rate", "track", positive=True, default=1.5)
     origin = t.get("origin", [0.0, 0.0])
     if not (isinstance(origin, list) and len(origin) == 2 and all(map(_is_num, origin))):
         c.fail("track.origin", "a list of two numbers [X, Y]", origin)
@@ -326,7 +331,8 @@ def parse_spec(data: dict, file: str = "<spec>", base_dir: Path | None = None) -
             a, b = s_cursor, s_cursor + d["length"]
             grid = np.linspace(a, b, 50)
             slope = np.max(np.abs(np.gradient(np.interp(grid, st, zt), grid)))
-            rule = default_clothoid_length(d["radius"], d["design_speed"], math.atan(slope))
+            rule = default_clothoid_length(d["radius"], d["design_speed"], math.atan(slope),
+                                           max_rate=max_rate)
             for key in ("clothoid_in", "clothoid_out"):
                 if d[key] is None:
                     d[key] = rule
@@ -361,7 +367,7 @@ def parse_spec(data: dict, file: str = "<spec>", base_dir: Path | None = None) -
     return TrackSpec(file=file, name=name, station0=station0, start_station=start,
                      finish_station=finish, heading0=heading0,
                      origin=(float(origin[0]), float(origin[1])), segments=tuple(segs),
-                     elevation=elev, timing=tuple(timing))
+                     elevation=elev, timing=tuple(timing), max_roll_rate=max_rate)
 
 
 def _parse_section(c: _Checker, v: object, where: str, base_dir: Path | None) -> SectionSource:
