@@ -52,7 +52,7 @@ def test_park_city_facts():
     speeds = [c.design_speed for c in t.curves]
     assert speeds[-1] >= 30.0 and speeds[-1] > speeds[0]
     rate, _ = t.max_roll_rate()
-    assert rate <= 1.5 * 1.005
+    assert rate <= t.spec.max_roll_rate * 1.005
     # timing points: ordered, with curve entries/exits and the named ones
     stations = [s for _, s in t.timing_points]
     assert stations == sorted(stations)

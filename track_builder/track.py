@@ -25,7 +25,7 @@ from .grid import SectionGrid
 from .sections import N_POINTS, equilibrium_point, equilibrium_u_many
 from .spec import TrackSpec, load_spec
 
-BUILDER_VERSION = f"{__version__}+geom6"  # bump whenever the built geometry changes
+BUILDER_VERSION = f"{__version__}+geom10"  # bump whenever the built geometry changes
 TRACKS_DIR = Path(__file__).parent / "tracks"
 
 __all__ = ["Track", "CurveInfo", "load_track", "build_track", "describe", "spec_hash",
