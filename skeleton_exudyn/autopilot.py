@@ -4,18 +4,24 @@ The sled turns through a curve by riding up the outer wall, where the ice's norm
 leans into the turn; steering only shapes that ride. Seen in the tangent plane of the ice
 under the centre of mass, the height on the wall is a nearly undamped pendulum about the
 equilibrium line (the height where the wall's inclination equals atan(v^2 kappa / g)), and
-the one force the athlete controls is the runners' cornering force, set by the body's slip
-angle beta (body axis against the direction of travel). So the controller is a cascade:
+on the flat floor between two walls it is neutral. The athlete's authority over it is small
+(full input moves the ride height on a banked wall by about 0.3 m, with a lag of about
+0.5 s), so the law is damping first:
 
-* lateral loop: the lateral acceleration wanted, a = -w^2 (u - u*) - 2 z w (u_dot - u*_dot),
-  becomes a desired slip beta* = a m / (C_s,avg sum N) (the cornering force per rad of slip
-  at the present normal load), clipped to ``beta_max``;
-* heading loop: the body is turned to psi_v + beta* (psi_v: direction of travel against the
-  track direction), with yaw-rate damping about the feedforward yaw rate of the curve ahead,
+    c = -k_u (u - u*) - k_v (u_dot - u*_dot) - k_r (r - r_ff) - k_slip (psi_b - psi_v)
+
+* the lateral terms (position and, dominant, rate against the target line) act as the
+  missing damper of the cross-track pendulum;
+* the yaw-rate term damps the yaw mode (the short contact wheelbase leaves it nearly
+  undamped) about the feedforward yaw rate of the curve ahead,
   r_ff = v kappa(s + v t_look) (n . Z) (a sled circling at roll phi yaws about the tilted
   normal at v/R cos phi);
-* the resulting command c in [-1, 1] (+ = yaw left) drives both inputs:
-  M_alpha = c M_alpha_max (frame twist -> runner steer), M_HS = c M_HS_max (head).
+* the slip term keeps the body on its direction of travel (psi_b body axis, psi_v velocity,
+  both against the track direction): slip costs speed (cornering force times slip
+  velocity) and excites the yaw mode.
+
+The command c in [-1, 1] (+ = yaw left) drives both inputs: M_alpha = c M_alpha_max (frame
+twist -> runner steer), M_HS = c M_HS_max (head).
 
 The target line ``u*(s)`` is by default the floor centre on straights and the equilibrium
 line in curves at the present speed (``Track.equilibrium_u``), read ``lookahead`` seconds
@@ -40,28 +46,28 @@ from .stepping import SledState, StepDiagnostics
 
 @dataclass(frozen=True)
 class AutopilotGains:
-    """Gains of the cascade controller (SI; command c is dimensionless in [-1, 1]).
+    """Gains of the control law (SI; the command c is dimensionless in [-1, 1]).
 
-    omega : rad/s, bandwidth of the lateral loop.  zeta : its damping ratio.
-    beta_max : rad, bound on the desired body slip.  k_psi : command per rad of heading error.
-    k_r : command per rad/s of yaw-rate error.  lookahead : s, how far ahead the target line
-    and the curvature are read.  feedforward : scale of the curvature feedforward (0 = off).
-    smoothing : s, the equilibrium line is averaged over this much travel time, centred, so
-    the sled starts climbing before a curve and comes down gently after it.
+    k_u : command per m of lateral error.  k_v : command per m/s of lateral-rate error.
+    k_r : command per rad/s of yaw-rate error about the feedforward.
+    k_slip : command per rad of body slip (body axis against the direction of travel).
+    lookahead : s, how far ahead the target line and the curvature are read.
+    feedforward : scale of the curvature feedforward of the yaw rate (0 = off).
+    smoothing : s, the target line is averaged over this much travel time, centred, so the
+    sled starts climbing before a curve and comes down gently after it.
     exit_lead : s, the target is never higher on the wall than the equilibrium line this far
     ahead, so the sled comes down before a curve's exit.
     assist : share of the autopilot when mixed with a human (1 = autopilot only).
     """
 
-    omega: float = 2.0
-    zeta: float = 0.8
-    beta_max: float = 0.12
-    k_psi: float = 12.0
-    k_r: float = 2.0
+    k_u: float = 0.45
+    k_v: float = 1.5
+    k_r: float = 6.0
+    k_slip: float = 7.5
     lookahead: float = 0.3
     feedforward: float = 1.0
-    smoothing: float = 1.0
-    exit_lead: float = 0.5
+    smoothing: float = 1.5
+    exit_lead: float = 0.45
     assist: float = 1.0
 
 
@@ -119,16 +125,13 @@ class Autopilot:
         ahead = s + speed * g.lookahead
         u_star = self.target(ahead, speed)
         u_star_dot = (u_star - self.target(s, speed)) / max(g.lookahead, 1e-6)
-        acc = -g.omega ** 2 * (u - u_star) - 2 * g.zeta * g.omega * (u_dot - u_star_dot)
-        load = max(float(np.sum(np.maximum(diag.lam, 0.0))), 0.5 * p.mass * G)
-        grip = 0.5 * (p.cs_front + p.cs_rear) * load
-        beta = float(np.clip(acc * p.mass / grip, -g.beta_max, g.beta_max))
         kappa = float(self.track.centerline.curvature(np.array([ahead]))[0])
         r_ff = g.feedforward * speed * kappa * float(n[2])
         r = float(state.omega @ n)
-        cmd = g.k_psi * (psi_v + beta - psi_b) - g.k_r * (r - r_ff)
+        cmd = (-g.k_u * (u - u_star) - g.k_v * (u_dot - u_star_dot) - g.k_r * (r - r_ff)
+               - g.k_slip * (psi_b - psi_v))
         cmd = float(np.clip(cmd, -1.0, 1.0))
-        self.last = {"s": s, "u": u, "u_star": u_star, "beta": beta, "psi_v": psi_v,
+        self.last = {"s": s, "u": u, "u_star": u_star, "psi_v": psi_v,
                      "psi_b": psi_b, "r": r, "r_ff": r_ff, "cmd": cmd}
         return cmd * p.m_alpha_max, cmd * p.m_hs_max
 
@@ -144,10 +147,19 @@ class TargetTable:
 
     def __init__(self, track, smoothing: float, exit_lead: float = 0.5) -> None:
         self.s = np.asarray(track.grid.s, dtype=float)
-        raw = track.equilibrium_table(self.SPEEDS)
-        eq = raw.copy()
+        eq = track.equilibrium_table(self.SPEEDS)
+        # never above the equilibrium line ``exit_lead`` s ahead: out of a curve the sled
+        # comes down before the wall shrinks back to the straight's under it
+        raw = np.empty_like(eq)
+        for j, v in enumerate(self.SPEEDS):
+            ahead = np.interp(self.s + v * exit_lead, self.s, eq[j])
+            same = np.sign(ahead) == np.sign(eq[j])
+            raw[j] = np.where(same, np.sign(eq[j]) * np.minimum(np.abs(eq[j]), np.abs(ahead)),
+                              0.0)
         if smoothing > 0:
-            # centred moving average over a window of v * smoothing metres, by the integral
+            # centred moving average over a window of v * smoothing metres, by the integral;
+            # after the clipping, so that the line is continuous where the equilibrium jumps
+            # (onto the flat floor where the curvature ends)
             integral = np.concatenate([np.zeros((len(raw), 1)), np.cumsum(
                 0.5 * (raw[:, 1:] + raw[:, :-1]) * np.diff(self.s), axis=1)], axis=1)
             for j, v in enumerate(self.SPEEDS):
@@ -156,13 +168,6 @@ class TargetTable:
                 lo = np.interp(self.s - h, self.s, integral[j])
                 raw[j] = (hi - lo) / (np.minimum(self.s + h, self.s[-1])
                                       - np.maximum(self.s - h, self.s[0]))
-        # never above the equilibrium line ``exit_lead`` s ahead: out of a curve the sled
-        # comes down before the wall shrinks back to the straight's under it
-        for j, v in enumerate(self.SPEEDS):
-            ahead = np.interp(self.s + v * exit_lead, self.s, eq[j])
-            same = np.sign(ahead) == np.sign(raw[j])
-            raw[j] = np.where(same, np.sign(raw[j]) * np.minimum(np.abs(raw[j]), np.abs(ahead)),
-                              0.0)
         self.u = raw
 
     def __call__(self, s: float, speed: float) -> float:

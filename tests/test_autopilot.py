@@ -14,6 +14,10 @@ from skeleton_exudyn.scene import scene_from_dict
 from skeleton_exudyn.stepping import SledState, StepDiagnostics
 from track_builder.track import load_track
 
+# the sled set-up of the descent scenes: runner steer from the input, body contact
+DESCENT_SLED = {"toe_from_input": 1.0, "bumper_stiffness": 2.8e5, "bumper_damping": 2000.0,
+                "mu_body": 0.15}
+
 
 @pytest.fixture(scope="module")
 def straight():
@@ -92,6 +96,7 @@ def test_autopilot_takes_the_banked_curve(speed: float) -> None:
     """Entry clothoid, 160 m of R = 25 m arc and the exit at 20-30 m/s: the sled stays on
     the ice and near the equilibrium line the whole way."""
     sc = scene_from_dict({"scene": {"track": "banked_curve", "duration": 16.0},
+                          "sled": DESCENT_SLED,
                           "start": {"station": 20.0, "speed": speed},
                           "inputs": {"mode": "autopilot"}})
     from skeleton_exudyn.runner import load_scene_track, make_input, make_stepper

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -82,6 +83,9 @@ def test_g_load_matches_the_normal_forces_on_a_banked_curve(tmp_path):
     from skeleton_exudyn.scene import load_scene
 
     scene = load_scene(SCENES / "banked_curve.toml").with_overrides(duration=2.5)
+    # runners only: a body point touching the wall would carry part of the load
+    scene = replace(scene, params=replace(scene.params, bumper_stiffness=0.0))
+    assert scene.params.toe_from_input == 1.0  # the descent set-up
     log = read_runlog(run_scene(scene, out=tmp_path / "bc.npz", progress=False)["log"])
     mass = log.meta["params"]["mass"]
     on_ice = np.all(log["gap"] < 0, axis=1)
@@ -89,5 +93,7 @@ def test_g_load_matches_the_normal_forces_on_a_banked_curve(tmp_path):
     err = (tm.g_load_normal(log["t"], log["vel"], log["quat"]) * mass * G
            - tm.lambda_sum(log["lam"])) / (mass * G)
     assert np.median(np.abs(err[on_ice])) < 1e-3
-    assert np.percentile(np.abs(err[on_ice]), 90) < 0.02
+    # on the 1 m bowl of the outer wall the two runners' tangent planes are tilted about
+    # +-10 degrees from body z', so about sin(10 deg) of the cornering force shows up along z'
+    assert np.percentile(np.abs(err[on_ice]), 90) < 0.08
     assert tm.g_load_normal(log["t"], log["vel"], log["quat"]).max() > 1.2  # it does corner
