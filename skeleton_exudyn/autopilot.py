@@ -62,8 +62,8 @@ class AutopilotGains:
 
     k_u: float = 0.45
     k_v: float = 1.5
-    k_r: float = 6.0
-    k_slip: float = 7.5
+    k_r: float = 6.5
+    k_slip: float = 9.0
     lookahead: float = 0.3
     feedforward: float = 1.0
     smoothing: float = 1.5

@@ -1,0 +1,102 @@
+"""Descents of the Park City track with the autopilot: the first four curves (CI), the whole
+track on both backends, randomized starts and gains (slow), lift-off and landing."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from skeleton_exudyn.runlog import read_runlog
+from skeleton_exudyn.runner import load_scene_track, run_scene
+from skeleton_exudyn.scene import load_scene
+
+pytest.importorskip("exudyn")
+
+COMPETITION_C1_C4 = 9.127  # s, thesis Table 5.3: mean of the first three, IBSF World Cup
+COMPETITION_C1_SPEED = 12.611  # m/s at the entry to curve 1, same table
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return load_scene(Path(__file__).resolve().parents[1] / "scenes" / "park_city_autopilot.toml")
+
+
+@pytest.fixture(scope="module")
+def track(scene):
+    return load_scene_track(scene, progress=False)
+
+
+def _speed_at(log, station: float) -> float:
+    speed = np.linalg.norm(log["vel"], axis=1)
+    return float(np.interp(station, log["s"], speed))
+
+
+def test_first_four_curves_without_a_stop_and_the_split_time(scene, track, tmp_path):
+    """From the 35 m mark at 40 km/h through the exit of curve 4 at dt = 0.01 s: no stop,
+    every runner compliant (no tension), and the time from curve 1 to curve 4 and the speed
+    at curve 1 within 5 % of the competition values."""
+    c4 = track.curves[3]
+    r = run_scene(scene.with_overrides(duration=15.0), out=tmp_path / "c4.npz", track=track,
+                  progress=False)
+    assert r["stop_reason"] == "time_limit", r["stop_message"]
+    assert r["final_s"] > c4.s_exit
+    split = r["splits"]["C4 in"] - r["splits"]["C1 in"]
+    assert split == pytest.approx(COMPETITION_C1_C4, rel=0.05)
+    log = read_runlog(r["log"])
+    assert _speed_at(log, track.curves[0].s_entry) == pytest.approx(COMPETITION_C1_SPEED,
+                                                                     rel=0.05)
+    assert r["contacts"]["tension_steps"] == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("backend, dt", [("exudyn", 0.01), ("reference", 0.01),
+                                         ("exudyn", 0.001)])
+def test_whole_track(scene, track, tmp_path, backend: str, dt: float):
+    """The README's main job: start to finish with the stop reason 'finish'."""
+    sc = scene.with_overrides(backend=backend, dt=dt)
+    r = run_scene(sc, out=tmp_path / "full.npz", track=track, progress=False)
+    assert r["finished"] and r["stop_reason"] == "finish", r["stop_message"]
+    assert 40.0 < r["sim_time"] < 60.0
+    assert 28.0 < r["max_speed"] < 40.0
+
+
+@pytest.mark.slow
+def test_randomized_descents(scene, track, tmp_path):
+    """100 descents with start speed 36-44 km/h, start lateral offset +-0.3 m and every
+    autopilot gain scaled by 0.8-1.2 (seeded): at least 97 finish. Prints the count."""
+    from skeleton_exudyn.autopilot import AutopilotGains
+
+    base = AutopilotGains()
+    names = ("k_u", "k_v", "k_r", "k_slip", "lookahead", "smoothing", "exit_lead")
+    rng = np.random.default_rng(2026)
+    finished = 0
+    for _ in range(100):
+        start = replace(scene.start, speed=rng.uniform(36.0, 44.0) / 3.6,
+                        lateral=rng.uniform(-0.3, 0.3))
+        gains = {k: getattr(base, k) * rng.uniform(0.8, 1.2) for k in names}
+        sc = replace(scene, start=start, inputs=replace(scene.inputs, autopilot=gains))
+        r = run_scene(sc, out=tmp_path / "rand.npz", track=track, progress=False)
+        finished += r["finished"]
+    print(f"randomized descents: {finished} of 100 finished")
+    assert finished >= 97
+
+
+def test_lift_off_and_landing_in_a_banked_curve(scenes_dir, tmp_path):
+    """At 30 m/s (above the R = 25 m curve's design speed) the runners lift off at the entry
+    and exit and land again: every lift-off ends on the ice, the landings stay below 4 m g
+    per runner end, no body point is left on the wall, and the run reaches the finish."""
+    sc = load_scene(scenes_dir / "banked_curve.toml")
+    sc = replace(sc, start=replace(sc.start, speed=30.0))
+    r = run_scene(sc, out=tmp_path / "bc.npz", progress=False)
+    assert r["finished"], r["stop_message"]
+    log = read_runlog(r["log"])
+    off = log["gap"] > 0.0
+    landings = int(np.sum(off[:-1] & ~off[1:]))
+    assert r["contacts"]["lift_off_steps"] > 10 and landings >= 3
+    assert not off[-1].any()
+    mg = log.meta["params"]["mass"] * 9.81
+    assert log["lam"].max() < 4.0 * mg
+    assert log["extra_wall_force"][-1] == 0.0
