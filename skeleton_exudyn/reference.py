@@ -556,6 +556,7 @@ class ReferenceStepper:
         extra = {"tension": float(np.count_nonzero(lam < 0.0)), "cm_gap": float(cm[OUT_DIST]),
                  "residual": report.residual, "projections": float(report.projections),
                  "at_floor": float(report.at_floor), "ep_lambda": float(it.lam[-1])}
+        extra.update(m.body_contact_extra())
         diag = StepDiagnostics(lam=lam, delta=sc[:, S_DELTA].copy(),
                                iterations=report.iterations, step_wall=wall,
                                energy=m.energy(q, qd), s=float(cm[OUT_S]), u=float(cm[OUT_U]),
