@@ -8,6 +8,12 @@ cannot go below). A shipped track that is missing is replaced by a synthetic str
 channel, and the output says so.
 
 Realtime factor = simulated time / wall time of ``step()`` (solver plus diagnostics).
+
+Steering authority: on the straight at 20 and 35 m/s, 1 s of full positive input (M_alpha
+alone, M_HS alone, both) with the descent scenes' sled (runner steer from the input, body
+contact): mean yaw rate about the ice normal over that second, rad/s, the lateral
+displacement against the same second without input, m, and whether a body point touched
+the side wall.
 """
 
 from __future__ import annotations
@@ -126,6 +132,34 @@ def _measure(stepper, steps: int, progress=None) -> dict:
             "median_us_per_step": 1e6 * float(np.median(walls)),
             "iterations_per_step": float(np.mean(iters)),
             "realtime_factor": n * stepper.dt / wall, "stop_reason": stop}
+
+
+STEER_SPEEDS = (20.0, 35.0)  # m/s
+DESCENT_SLED = SledParams(toe_from_input=1.0, bumper_stiffness=2.8e5)
+
+
+def _steering(case: Case, speed: float, params: SledParams = DESCENT_SLED) -> dict:
+    """Yaw rate (rad/s) and lateral displacement (m) after 1 s of full input (see above)."""
+    from dataclasses import replace
+
+    from .exudyn_backend import ExudynStepper
+
+    start = replace(case.start, speed=speed)
+    inputs = {"none": (0.0, 0.0), "m_alpha": (params.m_alpha_max, 0.0),
+              "m_hs": (0.0, params.m_hs_max), "both": (params.m_alpha_max, params.m_hs_max)}
+    end = {}
+    for name, (ma, mh) in inputs.items():
+        st = ExudynStepper(case.surface, params, start, SolverSpec(contact="compliant"))
+        state, diag = st.reset()
+        rates, wall = [], 0.0
+        for _ in range(round(1.0 / st.dt)):
+            state, diag = st.step(ma, mh)
+            normal = case.surface.closest(state.pos[None, :]).normal[0]
+            rates.append(float(state.omega @ normal))
+            wall = max(wall, diag.extra.get("wall_force", 0.0))
+        end[name] = (float(np.mean(rates)), diag.u, wall > 0.0)
+    return {name: {"yaw_rate": end[name][0], "lateral": end[name][1] - end["none"][1],
+                   "wall_contact": end[name][2]} for name in ("m_alpha", "m_hs", "both")}
 
 
 def _floor(case: Case, contact: str, steps: int) -> dict:
@@ -287,6 +321,7 @@ def run_bench(steps: int = 500, backend: str = "exudyn", quiet: bool = False) ->
                                  for k in contacts}
             result["friction_lambda"] = {c.name: _friction_lambda(c, min(steps, 500))
                                          for c in cases[:2]}
+            result["steering"] = {f"{v:g}": _steering(cases[0], v) for v in STEER_SPEEDS}
     return result
 
 
@@ -316,6 +351,10 @@ def _print_table(res: dict) -> None:
                   f"{f['max_normal_force_difference']:.2e} N")
         else:
             print(f"friction lambda {key}: {f}")
+    for v, rows in res.get("steering", {}).items():
+        cells = ", ".join(f"{k} {r['yaw_rate']:.3f} rad/s {r['lateral']:+.3f} m"
+                          + (" (wall)" if r["wall_contact"] else "") for k, r in rows.items())
+        print(f"steering, 1 s of full input at {v} m/s: {cells}")
 
 
 def cmd_bench(args: argparse.Namespace) -> int:

@@ -1,0 +1,25 @@
+"""``skeleton bench`` runs every case and reports consistent numbers (no timing asserted)."""
+
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("exudyn")
+
+
+def test_bench_reports_every_case_and_the_steering_authority():
+    from skeleton_exudyn.bench import STEER_SPEEDS, run_bench
+
+    res = run_bench(steps=10, backend="exudyn", quiet=True)
+    for name in ("straight", "curve", "park_city_start"):
+        for contact in ("compliant", "bilateral"):
+            r = res["cases"][f"{name}/{contact}/exudyn"]
+            assert r["steps"] == 10 and r["us_per_step"] > 0 and r["realtime_factor"] > 0
+            assert r["iterations_per_step"] >= 1
+    for v in STEER_SPEEDS:
+        rows = res["steering"][f"{v:g}"]
+        # positive input yaws left (+) and moves the sled left (+ u); both inputs together
+        # turn it faster than either alone
+        for k in ("m_alpha", "m_hs", "both"):
+            assert rows[k]["yaw_rate"] > 0 and rows[k]["lateral"] > 0
+        assert rows["both"]["lateral"] > max(rows["m_alpha"]["lateral"], rows["m_hs"]["lateral"])
