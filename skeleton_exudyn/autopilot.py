@@ -87,20 +87,8 @@ class Autopilot:
     @classmethod
     def from_options(cls, track, params: SledParams, options: dict[str, Any], *,
                      dt: float = 0.01, where: str = "<scene>") -> Autopilot:
-        """Build from a scene's ``[inputs.autopilot]`` table: gain names and ``line`` (CSV)."""
-        known = {f.name for f in fields(AutopilotGains)}
-        gains = AutopilotGains()
-        line = None
-        for k, v in options.items():
-            if k == "line":
-                line = read_line(Path(v), where)
-            elif k in known:
-                if isinstance(v, bool) or not isinstance(v, (int, float)):
-                    raise SceneError(where, f"inputs.autopilot.{k}", "a number", v)
-                gains = replace(gains, **{k: float(v)})
-            else:
-                raise SceneError(where, f"inputs.autopilot.{k}",
-                                 "one of " + ", ".join(sorted(known | {"line"})))
+        """Build from a scene's ``[inputs.autopilot]`` table (see :func:`parse_options`)."""
+        gains, line = parse_options(options, where)
         return cls(track, params, gains, line)
 
     def target(self, s: float, speed: float) -> float:
@@ -134,6 +122,37 @@ class Autopilot:
         self.last = {"s": s, "u": u, "u_star": u_star, "psi_v": psi_v,
                      "psi_b": psi_b, "r": r, "r_ff": r_ff, "cmd": cmd}
         return cmd * p.m_alpha_max, cmd * p.m_hs_max
+
+
+def parse_options(options: dict[str, Any], where: str = "<scene>"
+                  ) -> tuple[AutopilotGains, tuple[np.ndarray, np.ndarray] | None]:
+    """Gains and target line from an ``[inputs.autopilot]`` table; SceneError naming the field.
+
+    Keys: the AutopilotGains fields (numbers >= 0, assist <= 1) and ``line``, a CSV file
+    (``station,u``) relative to the scene file's folder.
+    """
+    known = {f.name for f in fields(AutopilotGains)}
+    gains = AutopilotGains()
+    line = None
+    for k, v in options.items():
+        fld = f"inputs.autopilot.{k}"
+        if k == "line":
+            if not isinstance(v, str) or not v:
+                raise SceneError(where, fld, "a CSV file name", v)
+            path = Path(v)
+            if not path.is_absolute() and Path(where).is_file():
+                path = Path(where).parent / path
+            line = read_line(path, where)
+        elif k in known:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+                raise SceneError(where, fld, "a number", v)
+            if v < 0 or (k == "assist" and v > 1):
+                raise SceneError(where, fld, "a number in [0, 1]" if k == "assist"
+                                 else "a number >= 0", v)
+            gains = replace(gains, **{k: float(v)})
+        else:
+            raise SceneError(where, fld, "one of " + ", ".join(sorted(known | {"line"})))
+    return gains, line
 
 
 class TargetTable:

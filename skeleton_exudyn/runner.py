@@ -65,7 +65,8 @@ def make_input(scene: Scene, track, stepper: Stepper | None = None) -> InputSour
     if spec.mode == "autopilot":
         from .autopilot import Autopilot
 
-        return Autopilot.from_options(track, scene.params, spec.autopilot, dt=scene.solver.dt)
+        return Autopilot.from_options(track, scene.params, spec.autopilot, dt=scene.solver.dt,
+                                      where=str(scene.path or "<scene>"))
     return ZeroInput()
 
 

@@ -273,6 +273,9 @@ def _inputs(where: str, tab: dict[str, Any]) -> InputSpec:
     auto = tab.get("autopilot", {})
     if not isinstance(auto, dict):
         raise SceneError(where, "inputs.autopilot", "a table of autopilot options", auto)
+    from .autopilot import parse_options
+
+    parse_options(auto, where)  # refused here, before any track is built or log written
     return InputSpec(mode=mode, clip=_bool(where, "inputs.clip", tab.get("clip", True)),
                      autopilot=dict(auto), **timelines)
 

@@ -85,6 +85,13 @@ BAD = [
     ("[scene]\ntrack = 'x'\n[inputs]\nm_hs = [[1.0, 0.0, 3.0]]\n", "inputs.m_hs[0]"),
     ("[scene]\ntrack = 'x'\n[inputs]\nm_hs = 5\n", "inputs.m_hs"),
     ("[scene]\ntrack = 'x'\n[inputs]\nmode = 'telepathy'\n", "inputs.mode"),
+    ("[scene]\ntrack = 'x'\n[inputs]\nautopilot = 3\n", "inputs.autopilot"),
+    ("[scene]\ntrack = 'x'\n[inputs.autopilot]\nomega = 2.0\n", "inputs.autopilot.omega"),
+    ("[scene]\ntrack = 'x'\n[inputs.autopilot]\nk_u = 'high'\n", "inputs.autopilot.k_u"),
+    ("[scene]\ntrack = 'x'\n[inputs.autopilot]\nk_v = -1.0\n", "inputs.autopilot.k_v"),
+    ("[scene]\ntrack = 'x'\n[inputs.autopilot]\nassist = 1.5\n", "inputs.autopilot.assist"),
+    ("[scene]\ntrack = 'x'\n[inputs.autopilot]\nline = 'no_such_line.csv'\n",
+     "inputs.autopilot.line"),
     ("[scene]\ntrack = 'x'\n[stop]\nmax_gap = 0\n", "stop.max_gap"),
     ("[scene]\ntrack = 'x'\n[output]\nlog = 7\n", "output.log"),
     ("[scene\ntrack = 'x'\n", "<file>"),
@@ -133,3 +140,14 @@ def test_unknown_track_and_start_beyond_the_track_are_refused(tmp_path: Path) ->
         load_scene_track(load_scene(path), progress=False)
     assert info.value.field == "start.station" and "5000" in str(info.value)
     assert not list(tmp_path.glob("*.npz"))  # nothing written
+
+
+def test_autopilot_options_and_line_relative_to_the_scene(tmp_path: Path) -> None:
+    (tmp_path / "line.csv").write_text("station,u\n0,0.0\n300,0.2\n")
+    path = write(tmp_path, "[scene]\ntrack = 'straight_incline'\n[inputs]\nmode = 'autopilot'\n"
+                 "[inputs.autopilot]\nk_u = 0.3\nline = 'line.csv'\n")
+    from skeleton_exudyn.autopilot import parse_options
+
+    sc = load_scene(path)
+    gains, line = parse_options(sc.inputs.autopilot, str(path))
+    assert gains.k_u == 0.3 and line is not None and line[1][-1] == 0.2
