@@ -9,7 +9,8 @@ channel, and the output says so.
 
 Realtime factor = simulated time / wall time of ``step()`` (solver plus diagnostics).
 
-Steering authority: on the straight at 20 and 35 m/s, 1 s of full positive input (M_alpha
+Steering authority: on the straight at 20 and 35 m/s, started 0.35 m right of the centre,
+1 s of full positive input (M_alpha
 alone, M_HS alone, both) with the descent scenes' sled (runner steer from the input, body
 contact): mean yaw rate about the ice normal over that second, rad/s, the lateral
 displacement against the same second without input, m, and whether a body point touched
@@ -135,7 +136,8 @@ def _measure(stepper, steps: int, progress=None) -> dict:
 
 
 STEER_SPEEDS = (20.0, 35.0)  # m/s
-DESCENT_SLED = SledParams(toe_from_input=1.0, bumper_stiffness=2.8e5)
+STEER_LATERAL = -0.35  # m: start right of the centre, so the left turn has the floor's width
+DESCENT_SLED = SledParams(a=0.35, toe_from_input=1.0, bumper_stiffness=2.8e5)
 
 
 def _steering(case: Case, speed: float, params: SledParams = DESCENT_SLED) -> dict:
@@ -144,7 +146,7 @@ def _steering(case: Case, speed: float, params: SledParams = DESCENT_SLED) -> di
 
     from .exudyn_backend import ExudynStepper
 
-    start = replace(case.start, speed=speed)
+    start = replace(case.start, speed=speed, lateral=STEER_LATERAL)
     inputs = {"none": (0.0, 0.0), "m_alpha": (params.m_alpha_max, 0.0),
               "m_hs": (0.0, params.m_hs_max), "both": (params.m_alpha_max, params.m_hs_max)}
     end = {}

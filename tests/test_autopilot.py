@@ -14,9 +14,10 @@ from skeleton_exudyn.scene import scene_from_dict
 from skeleton_exudyn.stepping import SledState, StepDiagnostics
 from track_builder.track import load_track
 
-# the sled set-up of the descent scenes: runner steer from the input, body contact
-DESCENT_SLED = {"toe_from_input": 1.0, "bumper_stiffness": 2.8e5, "bumper_damping": 2000.0,
-                "mu_body": 0.15}
+# the sled set-up of the descent scenes: long contact base, runner steer from the input,
+# body contact
+DESCENT_SLED = {"a": 0.35, "toe_from_input": 1.0, "bumper_stiffness": 2.8e5,
+                "bumper_damping": 2000.0, "mu_body": 0.15}
 
 
 @pytest.fixture(scope="module")

@@ -100,3 +100,25 @@ def test_lift_off_and_landing_in_a_banked_curve(scenes_dir, tmp_path):
     mg = log.meta["params"]["mass"] * 9.81
     assert log["lam"].max() < 4.0 * mg
     assert log["extra_wall_force"][-1] == 0.0
+
+
+@pytest.mark.parametrize("a, survives", [(0.35, True), (0.175, False)])
+def test_touching_a_side_wall_at_speed(tmp_path, a: float, survives: bool):
+    """Unsteered at 20 m/s, 0.3 m left of the centre and heading 0.1 rad into the left wall of
+    the straight: with the descent scenes' contact base (a = 0.35 m) the sled bounces off and
+    slides on for 4 s without a runner leaving the ice; with the thesis's a = 0.175 m the
+    wall's yaw kick spins it out (body points slam the wall, runners lift, the run stops)."""
+    from skeleton_exudyn.scene import scene_from_dict
+
+    sc = scene_from_dict({"scene": {"track": "straight_incline", "duration": 4.0},
+                          "sled": {"a": a, "toe_from_input": 1.0, "bumper_stiffness": 2.8e5},
+                          "start": {"station": 20.0, "speed": 20.0, "lateral": 0.3,
+                                    "heading": 0.1},
+                          "inputs": {"mode": "none"}})
+    r = run_scene(sc, out=tmp_path / "wall.npz", progress=False)
+    log = read_runlog(r["log"])
+    assert np.abs(log["contact_u"]).max() > 0.625  # a runner reaches the fillet of the wall
+    assert (r["stop_reason"] == "time_limit") == survives, r["stop_message"]
+    if survives:
+        assert r["contacts"]["lift_off_steps"] == 0
+        assert log["lam"].max() < 0.5 * log.meta["params"]["mass"] * 9.81
