@@ -32,9 +32,9 @@ from .physics import (
     S_ITER,
     S_S,
     S_U,
+    SledStepperBase,
     check_step,
     initial_state,
-    model_for_solver,
 )
 from .stepping import SledState, StepDiagnostics
 
@@ -61,7 +61,7 @@ def _quiet_stdio():
             os.close(saved)
 
 
-class ExudynStepper:
+class ExudynStepper(SledStepperBase):
     """One sled on one track surface, stepped by Exudyn (implements ``stepping.Stepper``).
 
     surface : track surface with a closest-point kernel.  params : SledParams.
@@ -94,10 +94,8 @@ class ExudynStepper:
 
     def __init__(self, surface, params: SledParams, start, solver, *, mesh=None,
                  finish_station: float | None = None) -> None:
-        self.surface, self.params, self.start, self.solver = surface, params, start, solver
-        self.mesh, self.finish_station = mesh, finish_station
-        self.dt = float(solver.dt)
-        self.model = model_for_solver(params, surface, solver, mesh)
+        super().__init__(surface, params, start, solver, mesh=mesh,
+                         finish_station=finish_station)
         self.bilateral = solver.contact == "bilateral"
         self.use_iterate = self.bilateral and solver.friction_lambda == "iterate"
         self._m_alpha = 0.0

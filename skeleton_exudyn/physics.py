@@ -156,6 +156,16 @@ def _cross(a, b, out):
     out[2] = a[0] * b[1] - a[1] * b[0]
 
 @njit(cache=True)
+def _body_rate(gl, qd, wb):
+    """Angular velocity in frame B, w_B = G_local e_dot (rad/s), into wb (3,)."""
+    for i in range(3):
+        acc = 0.0
+        for j in range(4):
+            acc += gl[i, j] * qd[3 + j]
+        wb[i] = acc
+
+
+@njit(cache=True)
 def _point_kinematics(q, qd, rot, gl, wb, bk, dbk, tmp, mt, p, v, jac):
     """Position p, velocity v and Jacobian jac = dp/dq (3, 8) of the body point b (frame B).
 
@@ -227,11 +237,7 @@ def _kinematics_factory(query):
         alpha = q[7]
         ca, sa = np.cos(0.5 * alpha), np.sin(0.5 * alpha)
         wb = np.zeros(3)
-        for i in range(3):
-            acc = 0.0
-            for j in range(4):
-                acc += gl[i, j] * qd[3 + j]
-            wb[i] = acc
+        _body_rate(gl, qd, wb)
         bk = np.zeros(3)
         dbk = np.zeros(3)
         tmp = np.zeros(3)
@@ -299,11 +305,7 @@ def _kinematics_factory(query):
         """Positions BP, velocities BV, surface normals BN, Jacobians BJ (4, 3, 8) and the
         BS scalars of the four body contact points; warm rows 4..7 are their (s, w) starts."""
         wb = np.zeros(3)
-        for i in range(3):
-            acc = 0.0
-            for j in range(4):
-                acc += gl[i, j] * qd[3 + j]
-            wb[i] = acc
+        _body_rate(gl, qd, wb)
         bk = np.zeros(3)
         zero3 = np.zeros(3)  # body points do not move with alpha
         tmp = np.zeros(3)
@@ -1088,6 +1090,21 @@ def model_for_solver(params: SledParams, surface, solver, mesh=None) -> SledMode
     return SledModel(params, surface, contact=solver.contact, surface_mode=solver.surface,
                      mesh=mesh, contact_stiffness=solver.contact_stiffness,
                      contact_damping=solver.contact_damping)
+
+
+class SledStepperBase:
+    """What both steppers hold: surface, sled parameters, start and solver specs, the model.
+
+    surface : track surface.  params : SledParams.  start : StartSpec.  solver : SolverSpec
+    (dt in s).  mesh : triangle mesh for the centroid mode.  finish_station : m.
+    """
+
+    def __init__(self, surface, params: SledParams, start, solver, *, mesh=None,
+                 finish_station: float | None = None) -> None:
+        self.surface, self.params, self.start, self.solver = surface, params, start, solver
+        self.mesh, self.finish_station = mesh, finish_station
+        self.dt = float(solver.dt)
+        self.model = model_for_solver(params, surface, solver, mesh)
 
 
 def check_step(q: np.ndarray, qd: np.ndarray, lam: np.ndarray, energy: float,

@@ -74,9 +74,9 @@ from .physics import (
     S_S,
     S_U,
     SledModel,
+    SledStepperBase,
     check_step,
     initial_state,
-    model_for_solver,
 )
 from .rigidbody import (
     ALPHA,
@@ -466,7 +466,7 @@ class SledDAE:
                           cx, conv, w)
 
 
-class ReferenceStepper:
+class ReferenceStepper(SledStepperBase):
     """One sled on one track stepped by :class:`GeneralizedAlpha` (``stepping.Stepper``).
 
     Same constructor as :class:`skeleton_exudyn.exudyn_backend.ExudynStepper`:
@@ -483,10 +483,8 @@ class ReferenceStepper:
 
     def __init__(self, surface, params: SledParams, start, solver, *, mesh=None,
                  finish_station: float | None = None) -> None:
-        self.surface, self.params, self.start, self.solver = surface, params, start, solver
-        self.mesh, self.finish_station = mesh, finish_station
-        self.dt = float(solver.dt)
-        self.model = model_for_solver(params, surface, solver, mesh)
+        super().__init__(surface, params, start, solver, mesh=mesh,
+                         finish_station=finish_station)
         self.dae = SledDAE(self.model)
         extra = dict(solver.extra or {})
         self.integrator = GeneralizedAlpha(

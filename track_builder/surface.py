@@ -489,9 +489,16 @@ def evaluate_nb(arrays, s, w, out):
 # Python API
 
 
+def _point_fields(out: np.ndarray) -> dict:
+    """Point, normal, tangents and (s, w, u) columns of a kernel output array (views)."""
+    return {"point": out[:, OUT_POINT:OUT_POINT + 3], "normal": out[:, OUT_NORMAL:OUT_NORMAL + 3],
+            "t_s": out[:, OUT_TS:OUT_TS + 3], "t_w": out[:, OUT_TW:OUT_TW + 3],
+            "s": out[:, OUT_S], "w": out[:, OUT_W], "u": out[:, OUT_U]}
+
+
 @dataclass(frozen=True)
-class SurfacePoint:
-    """Surface points at given parameters. Shapes (n, 3) and (n,); lengths in m."""
+class _SurfaceFrame:
+    """Point, normal, tangents (n, 3) and the parameters s, w and arc length u (n,), m."""
 
     point: np.ndarray
     normal: np.ndarray
@@ -500,12 +507,18 @@ class SurfacePoint:
     s: np.ndarray
     w: np.ndarray
     u: np.ndarray
+
+
+@dataclass(frozen=True)
+class SurfacePoint(_SurfaceFrame):
+    """Surface points at given parameters, with the curvatures along s and w (1/m)."""
+
     kappa_s: np.ndarray
     kappa_w: np.ndarray
 
 
 @dataclass(frozen=True)
-class Closest:
+class Closest(_SurfaceFrame):
     """Closest surface points (views into one (n, OUT_SIZE) array, ``raw``).
 
     point, normal, t_s, t_w : (n, 3); (t_s, t_w, normal) is a right-handed orthonormal frame.
@@ -514,13 +527,6 @@ class Closest:
     iterations : (n,) int, Newton evaluations, negative where the query failed.
     """
 
-    point: np.ndarray
-    normal: np.ndarray
-    t_s: np.ndarray
-    t_w: np.ndarray
-    s: np.ndarray
-    w: np.ndarray
-    u: np.ndarray
     dist: np.ndarray
     beyond: np.ndarray
     iterations: np.ndarray
@@ -530,13 +536,7 @@ class Closest:
     def from_raw(cls, out: np.ndarray) -> Closest:
         """Wrap an (n, OUT_SIZE) output array as written by the kernels."""
         return cls(
-            point=out[:, OUT_POINT:OUT_POINT + 3],
-            normal=out[:, OUT_NORMAL:OUT_NORMAL + 3],
-            t_s=out[:, OUT_TS:OUT_TS + 3],
-            t_w=out[:, OUT_TW:OUT_TW + 3],
-            s=out[:, OUT_S],
-            w=out[:, OUT_W],
-            u=out[:, OUT_U],
+            **_point_fields(out),
             dist=out[:, OUT_DIST],
             beyond=out[:, OUT_BEYOND] > 0.5,
             iterations=out[:, OUT_ITER].astype(np.int64),
@@ -605,13 +605,7 @@ class Surface:
         out = np.empty((len(s), OUT_SIZE))
         evaluate_nb(self.arrays, s, w, out)
         return SurfacePoint(
-            point=out[:, OUT_POINT:OUT_POINT + 3],
-            normal=out[:, OUT_NORMAL:OUT_NORMAL + 3],
-            t_s=out[:, OUT_TS:OUT_TS + 3],
-            t_w=out[:, OUT_TW:OUT_TW + 3],
-            s=out[:, OUT_S],
-            w=out[:, OUT_W],
-            u=out[:, OUT_U],
+            **_point_fields(out),
             kappa_s=out[:, OUT_KAPPA_S],
             kappa_w=out[:, OUT_KAPPA_W],
         )
