@@ -263,7 +263,8 @@ def summarize(run: Run, info: TrackInfo) -> dict[str, Any]:
                    "rising_steps": int(np.count_nonzero(de > 0)),
                    "max_rise_per_step": _f(de.max()) if len(de) else None},
         "contacts": tm.contact_counts(log["lam"], log.arrays.get("gap"),
-                                      log.arrays.get("beyond_wall")),
+                                      log.arrays.get("beyond_wall"),
+                                      body_wall_force=log.arrays.get("extra_wall_force")),
     }
 
 
@@ -630,7 +631,17 @@ def summary_lines(r: dict[str, Any], max_splits: int = 14) -> list[str]:
     lines += ["", "corr(sum lambda, m g cos roll): " + ("n/a" if c is None else f"{c:.3f}"),
               f"steps slower than dt: {comp['slow_steps']}"
               + ("" if share is None else f" ({100 * share:.2f} %)")]
+    lines.append(_contacts_line(r["contacts"]))
     return lines
+
+
+def _contacts_line(c: dict) -> str:
+    """Lift-offs, tension, wall-top and body-on-wall step counts in one line."""
+    text = (f"steps with a runner lifted {c['lift_off_steps']}, in tension "
+            f"{c['tension_steps']}, at the wall top {c['wall_steps']}")
+    if "body_wall_steps" in c:
+        text += f", body on the wall {c['body_wall_steps']}"
+    return text
 
 
 def render_overview(images: Sequence[Path], path: Path, title: str, cols: int = 4,
@@ -768,6 +779,7 @@ def _print_summary(summary: dict[str, Any]) -> None:
         comp = r["computation"]
         print(f"  corr(sum lambda, m g cos roll) = {'n/a' if c is None else f'{c:.3f}'}; "
               f"{comp['slow_steps']} steps slower than dt", file=err)
+        print(f"  {_contacts_line(r['contacts'])}", file=err)
     if summary["comparison"]:
         c = summary["comparison"]
         if c["delta_time_final"] is not None:

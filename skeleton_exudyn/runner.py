@@ -183,7 +183,8 @@ class RunSession:
             "splits": {k: v for k, v in crossings(arrays, self.timing_points).items()
                        if v is not None},
             "mean_iterations": float(np.mean(arrays["iterations"][1:])) if self.steps else 0.0,
-            "contacts": contact_counts(arrays["lam"], arrays["gap"], arrays["beyond_wall"]),
+            "contacts": contact_counts(arrays["lam"], arrays["gap"], arrays["beyond_wall"],
+                                       body_wall_force=arrays.get("extra_wall_force")),
             "log": str(self.writer.path),
         }
         result.update(extra or {})

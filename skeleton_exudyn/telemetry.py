@@ -166,15 +166,18 @@ def correlation(x: np.ndarray, y: np.ndarray) -> float | None:
 
 def contact_counts(lam: np.ndarray, gap: np.ndarray | None = None,
                    beyond_wall: np.ndarray | None = None, gap_tol: float = 1e-4,
-                   skip_first: bool = True) -> dict[str, Any]:
-    """Steps with a lifted runner, with a runner in tension, and with a contact at the wall top.
+                   skip_first: bool = True,
+                   body_wall_force: np.ndarray | None = None) -> dict[str, Any]:
+    """Steps with a lifted runner, with a runner in tension, with a contact at the wall top
+    and (given ``body_wall_force``, (n,) N) with the sled body touching a wall.
 
     lam : (n, 4) N.  gap : (n, 4) m, distance of each runner end from the ice.
     beyond_wall : (n, 4) bool.  A runner counts as lifted where its gap exceeds ``gap_tol``
     (m), or, without a gap column, where its normal force is exactly zero; in tension where
     its normal force is negative (only bilateral contacts can pull). ``skip_first`` leaves out
     the initial state (row 0), so the counts are over steps taken.
-    Returns totals (steps with any contact) and per-contact counts (lists of 4 ints).
+    Returns totals (steps with any contact) and per-contact counts (lists of 4 ints), plus
+    ``body_wall_steps`` and ``body_wall_max_force`` (N) when the body force is given.
     """
     lam = np.asarray(lam, dtype=float)
     start = 1 if skip_first and len(lam) > 1 else 0
@@ -187,6 +190,10 @@ def contact_counts(lam: np.ndarray, gap: np.ndarray | None = None,
     for name, m in (("lift_off", lifted), ("tension", tension), ("wall", wall)):
         out[f"{name}_steps"] = int(np.any(m, axis=1).sum())
         out[f"{name}_per_contact"] = [int(c) for c in m.sum(axis=0)]
+    if body_wall_force is not None:
+        f = np.asarray(body_wall_force, dtype=float)[start:]
+        out["body_wall_steps"] = int(np.count_nonzero(f > 0.0))
+        out["body_wall_max_force"] = float(f.max()) if len(f) else 0.0
     return out
 
 

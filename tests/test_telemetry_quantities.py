@@ -181,6 +181,11 @@ def test_contact_counts_from_the_synthetic_log(tmp_path):
     assert c["lift_off_steps"] == 5 and c["lift_off_per_contact"] == [5, 0, 0, 0]
     assert c["tension_steps"] == int(np.any(log["lam"][1:] < 0, axis=1).sum()) >= 1
     assert c["wall_steps"] == 3 and c["wall_per_contact"] == [0, 0, 3, 3]
+    assert "body_wall_steps" not in c
+    force = np.zeros(120)
+    force[[0, 10, 11, 50]] = [900.0, 120.0, 340.0, 80.0]  # row 0 is the start, not a step
+    c = tm.contact_counts(log["lam"], log["gap"], log["beyond_wall"], body_wall_force=force)
+    assert c["body_wall_steps"] == 3 and c["body_wall_max_force"] == 340.0
 
 
 def test_derived_on_the_synthetic_descent_matches_its_kinematics(tmp_path):
