@@ -12,7 +12,9 @@ expected. Layout (every table and key optional except ``scene.track``)::
               reference_weighting ("thesis" | "consistent"), reference_tol,
               reference_max_iterations, reference_floor_tol, reference_position_tol
     [inputs]  mode = "script" | "autopilot" | "none"; m_alpha, m_hs = [[t, N m], ...] (sorted);
-              clip (bool, clip to the sled's limits); [inputs.autopilot] options, passed through
+              clip (bool, clip to the sled's limits); [inputs.autopilot] gains and line (see
+              :func:`skeleton_exudyn.autopilot.parse_options`). Shorthand for the mode alone:
+              a top-level ``inputs = "autopilot"`` before the first table
     [stop]    at_finish (bool), max_gap (m: centre of mass farther from the ice = left track)
     [output]  log (run-log path, relative to the working directory)
     [controller]  game-controller mapping for play (axes, dead zone, scalings, key ramp)
@@ -167,7 +169,10 @@ def scene_from_dict(raw: dict[str, Any], where: str = "<scene>", *,
     params = _sled(where, _table(where, raw, "sled"))
     start = _start(where, _table(where, raw, "start"))
     solver = _solver(where, _table(where, raw, "solver"))
-    inputs = _inputs(where, _table(where, raw, "inputs"))
+    raw_inputs = raw.get("inputs", {})
+    if isinstance(raw_inputs, str):  # shorthand: inputs = "autopilot" (before any table)
+        raw_inputs = {"mode": raw_inputs}
+    inputs = _inputs(where, _table(where, {"inputs": raw_inputs}, "inputs"))
     st = _table(where, raw, "stop")
     _keys(where, "stop", st, {"at_finish", "max_gap"})
     stop = StopSpec(at_finish=_bool(where, "stop.at_finish", st.get("at_finish", True)),

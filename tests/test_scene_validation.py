@@ -151,3 +151,12 @@ def test_autopilot_options_and_line_relative_to_the_scene(tmp_path: Path) -> Non
     sc = load_scene(path)
     gains, line = parse_options(sc.inputs.autopilot, str(path))
     assert gains.k_u == 0.3 and line is not None and line[1][-1] == 0.2
+
+
+def test_inputs_shorthand_names_the_mode(tmp_path: Path) -> None:
+    path = write(tmp_path, "inputs = 'autopilot'\n[scene]\ntrack = 'straight_incline'\n")
+    assert load_scene(path).inputs.mode == "autopilot"
+    path = write(tmp_path, "inputs = 'telepathy'\n[scene]\ntrack = 'straight_incline'\n")
+    with pytest.raises(SceneError) as info:
+        load_scene(path)
+    assert info.value.field == "inputs.mode"
