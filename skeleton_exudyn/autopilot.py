@@ -91,6 +91,11 @@ class Autopilot:
         gains, line = parse_options(options, where)
         return cls(track, params, gains, line)
 
+    def reset(self) -> None:
+        """Forget the warm start of the surface query (a restarted run starts afresh)."""
+        self._warm = None
+        self.last = {}
+
     def target(self, s: float, speed: float) -> float:
         """Target lateral position u*(s), m (+ left), for a sled at ``speed`` m/s."""
         if self.line is not None:
@@ -206,6 +211,19 @@ class AssistedInput:
         if not 0.0 <= assist <= 1.0:
             raise ValueError(f"assist must be in [0, 1], got {assist!r}")
         self.human, self.autopilot, self.assist = human, autopilot, assist
+        self.name = f"{getattr(human, 'name', 'human')} + {100 * assist:.0f}% autopilot"
+
+    def handle_event(self, event) -> None:
+        """Pass window events (keys, controller hot-plug) on to the human's device."""
+        handle = getattr(self.human, "handle_event", None)
+        if handle is not None:
+            handle(event)
+
+    def reset(self) -> None:
+        """Restart both inputs."""
+        for part in (self.human, self.autopilot):
+            if hasattr(part, "reset"):
+                part.reset()
 
     def __call__(self, t: float, state: SledState, diag: StepDiagnostics) -> tuple[float, float]:
         ha, hh = self.human(t, state, diag)

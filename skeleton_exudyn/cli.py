@@ -45,6 +45,9 @@ def _add_play(sub) -> None:
     p.add_argument("--input", choices=["controller", "keyboard", "autopilot", "script"],
                    default=None, help="steering input (default: controller if present, "
                    "else keyboard)")
+    p.add_argument("--assist", type=float, default=0.0,
+                   help="share of the autopilot mixed into a controller or keyboard input "
+                        "(0 = the athlete alone, 1 = the autopilot alone)")
     p.add_argument("--speed", type=float, default=1.0, help="play speed (1 = real time)")
     p.add_argument("--duration", type=float)
     p.add_argument("--backend", choices=["exudyn", "reference"])

@@ -559,7 +559,7 @@ def make_device(kind: str | None, scene: Any) -> tuple[str, Any]:
 
 
 def cmd_play(args: Any) -> int:
-    """``skeleton play SCENE [--input] [--speed] [--duration] [--backend] [--out]
+    """``skeleton play SCENE [--input] [--assist] [--speed] [--duration] [--backend] [--out]
     [--screenshot] [--json]``."""
     from .runlog import RunLogWriter
     from .runner import RunSession, load_scene_track, make_input, make_stepper, run_meta
@@ -576,13 +576,22 @@ def cmd_play(args: Any) -> int:
         scene = replace(scene, inputs=replace(scene.inputs, mode="autopilot"))
     track = load_scene_track(scene, progress=not args.json)
     stepper = make_stepper(scene, track)
+    if not 0.0 <= args.assist <= 1.0:
+        raise ValueError(f"--assist must be in [0, 1], got {args.assist}")
     if kind in ("script", "autopilot"):
         source = make_input(scene, track, stepper)
     else:
         kind, source = make_device(kind, scene)
+        if args.assist > 0.0:
+            from .autopilot import AssistedInput, Autopilot
+
+            pilot = Autopilot.from_options(track, scene.params, scene.inputs.autopilot,
+                                           dt=scene.solver.dt,
+                                           where=str(scene.path or "<scene>"))
+            source = AssistedInput(source, pilot, args.assist)
     out = Path(args.out or scene.log or f"runs/{scene.name}_play.npz")
     meta = dict(run_meta(scene, track, stepper.backend), mode="play", input=kind,
-                play_speed=args.speed)
+                play_speed=args.speed, assist=args.assist)
     finish = track.finish_station if scene.stop.at_finish else None
     timing = tuple(track.timing_points)
 

@@ -88,3 +88,27 @@ def test_autopilot_plays_headless_within_the_input_limits(scene, tmp_path, capsy
     log = read_runlog(tmp_path / "ap.npz")
     assert log.meta["inputs"]["mode"] == "autopilot" and len(log) == 31
     assert np.all(np.abs(log["m_alpha"]) <= 100.0) and np.all(np.abs(log["m_hs"]) <= 10.0)
+
+
+def test_keyboard_with_full_assist_steers_like_the_autopilot(tmp_path, capsys):
+    """No key pressed and --assist 1: the moments are the autopilot's, step for step; with
+    --assist 0.5 half of them (the human's share is zero)."""
+    scene = tmp_path / "off_centre.toml"
+    scene.write_text(SCENE.replace("speed = 11.0", "speed = 11.0\nlateral = 0.3"))
+    common = ["--speed", "8", "--duration", "1.0", "--json"]
+    run_json(["play", str(scene), "--input", "autopilot", "--out", str(tmp_path / "ap.npz")]
+             + common, capsys)
+    mixed = run_json(["play", str(scene), "--input", "keyboard", "--assist", "1", "--out",
+                      str(tmp_path / "kb.npz")] + common, capsys)
+    a, b = read_runlog(tmp_path / "ap.npz"), read_runlog(tmp_path / "kb.npz")
+    assert mixed["input"] == "keyboard" and b.meta["assist"] == 1.0
+    np.testing.assert_array_equal(a["m_alpha"], b["m_alpha"])
+    np.testing.assert_array_equal(a["m_hs"], b["m_hs"])
+    assert np.abs(a["m_alpha"]).max() > 1.0  # the autopilot does steer
+    run_json(["play", str(scene), "--input", "keyboard", "--assist", "0.5", "--out",
+              str(tmp_path / "half.npz")] + common, capsys)
+    h = read_runlog(tmp_path / "half.npz")
+    assert h["m_alpha"][1] == pytest.approx(0.5 * a["m_alpha"][1])
+    assert main(["play", str(scene), "--input", "keyboard", "--assist", "2", "--duration",
+                 "1"]) == 2
+    assert "--assist" in capsys.readouterr().err
