@@ -5,8 +5,8 @@ leans into the turn; steering only shapes that ride. Seen in the tangent plane o
 under the centre of mass, the height on the wall is a nearly undamped pendulum about the
 equilibrium line (the height where the wall's inclination equals atan(v^2 kappa / g)), and
 on the flat floor between two walls it is neutral. The athlete's authority over it is small
-(full input moves the ride height on a banked wall by about 0.3 m, with a lag of about
-0.5 s), so the law is damping first:
+(held full input moved the ride height in the R = 25 m banked curve at 25 m/s by about
+0.3 m, with a lag of about 0.5 s), so the law is damping first:
 
     c = -k_u (u - u*) - k_v (u_dot - u*_dot) - k_r (r - r_ff) - k_slip (psi_b - psi_v)
 
@@ -57,7 +57,8 @@ class AutopilotGains:
     sled starts climbing before a curve and comes down gently after it.
     exit_lead : s, the target is never higher on the wall than the equilibrium line this far
     ahead, so the sled comes down before a curve's exit.
-    assist : share of the autopilot when mixed with a human (1 = autopilot only).
+    assist : share of the autopilot mixed into a human's input in play (0 = the human
+    alone, 1 = the autopilot alone; ``skeleton play --assist`` overrides it).
     """
 
     k_u: float = 0.45
@@ -68,7 +69,7 @@ class AutopilotGains:
     feedforward: float = 1.0
     smoothing: float = 1.5
     exit_lead: float = 0.45
-    assist: float = 1.0
+    assist: float = 0.0
 
 
 class Autopilot:

@@ -10,11 +10,10 @@ channel, and the output says so.
 Realtime factor = simulated time / wall time of ``step()`` (solver plus diagnostics).
 
 Steering authority: on the straight at 20 and 35 m/s, started 0.35 m right of the centre,
-1 s of full positive input (M_alpha
-alone, M_HS alone, both) with the descent scenes' sled (runner steer from the input, body
-contact): mean yaw rate about the ice normal over that second, rad/s, the lateral
-displacement against the same second without input, m, and whether a body point touched
-the side wall.
+1 s of full positive input (M_alpha alone, M_HS alone, both) with the descent scenes' sled
+(a = 0.35, runner steer from the input, body contact): mean yaw rate about the ice normal
+over that second, rad/s, the lateral displacement against the same second without input,
+m, and whether a body point touched the side wall.
 """
 
 from __future__ import annotations

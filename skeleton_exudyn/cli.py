@@ -45,9 +45,10 @@ def _add_play(sub) -> None:
     p.add_argument("--input", choices=["controller", "keyboard", "autopilot", "script"],
                    default=None, help="steering input (default: controller if present, "
                    "else keyboard)")
-    p.add_argument("--assist", type=float, default=0.0,
+    p.add_argument("--assist", type=float, default=None,
                    help="share of the autopilot mixed into a controller or keyboard input "
-                        "(0 = the athlete alone, 1 = the autopilot alone)")
+                        "(0 = the athlete alone, 1 = the autopilot alone; default: the "
+                        "scene's [inputs.autopilot] assist, else 0)")
     p.add_argument("--speed", type=float, default=1.0, help="play speed (1 = real time)")
     p.add_argument("--duration", type=float)
     p.add_argument("--backend", choices=["exudyn", "reference"])

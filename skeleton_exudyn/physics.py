@@ -155,6 +155,7 @@ def _cross(a, b, out):
     out[1] = a[2] * b[0] - a[0] * b[2]
     out[2] = a[0] * b[1] - a[1] * b[0]
 
+
 @njit(cache=True)
 def _body_rate(gl, qd, wb):
     """Angular velocity in frame B, w_B = G_local e_dot (rad/s), into wb (3,)."""
@@ -201,7 +202,6 @@ def _point_kinematics(q, qd, rot, gl, wb, bk, dbk, tmp, mt, p, v, jac):
         for m in range(3):
             acc += rot[i, m] * dbk[m]
         jac[i, 7] = acc
-
 
 
 _KERNELS: dict = {}
@@ -884,8 +884,8 @@ class SledModel:
         return self._S
 
     def contact_normals(self) -> np.ndarray:
-        """Surface normals (4, 3) at the runners' closest points, last evaluation (a copy)."""
-        return self._work[O_N:O_N + 12].reshape((4, 3)).copy()
+        """Surface normals (4, 3) at the runners' closest points, last evaluation (a view)."""
+        return self._work[O_N:O_N + 12].reshape((4, 3))
 
     def normal_force_values(self) -> np.ndarray:
         """Normal forces (4,) of the last evaluation, N (compliant law, or |lam|)."""

@@ -576,22 +576,22 @@ def cmd_play(args: Any) -> int:
         scene = replace(scene, inputs=replace(scene.inputs, mode="autopilot"))
     track = load_scene_track(scene, progress=not args.json)
     stepper = make_stepper(scene, track)
-    if not 0.0 <= args.assist <= 1.0:
-        raise ValueError(f"--assist must be in [0, 1], got {args.assist}")
+    from .autopilot import AssistedInput, Autopilot, parse_options
+
+    where = str(scene.path or "<scene>")
+    gains, line = parse_options(scene.inputs.autopilot, where)
+    assist = gains.assist if args.assist is None else args.assist
+    if not 0.0 <= assist <= 1.0:
+        raise ValueError(f"--assist must be in [0, 1], got {assist}")
     if kind in ("script", "autopilot"):
         source = make_input(scene, track, stepper)
     else:
         kind, source = make_device(kind, scene)
-        if args.assist > 0.0:
-            from .autopilot import AssistedInput, Autopilot
-
-            pilot = Autopilot.from_options(track, scene.params, scene.inputs.autopilot,
-                                           dt=scene.solver.dt,
-                                           where=str(scene.path or "<scene>"))
-            source = AssistedInput(source, pilot, args.assist)
+        if assist > 0.0:
+            source = AssistedInput(source, Autopilot(track, scene.params, gains, line), assist)
     out = Path(args.out or scene.log or f"runs/{scene.name}_play.npz")
     meta = dict(run_meta(scene, track, stepper.backend), mode="play", input=kind,
-                play_speed=args.speed, assist=args.assist)
+                play_speed=args.speed, assist=assist)
     finish = track.finish_station if scene.stop.at_finish else None
     timing = tuple(track.timing_points)
 

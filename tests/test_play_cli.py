@@ -112,3 +112,19 @@ def test_keyboard_with_full_assist_steers_like_the_autopilot(tmp_path, capsys):
     assert main(["play", str(scene), "--input", "keyboard", "--assist", "2", "--duration",
                  "1"]) == 2
     assert "--assist" in capsys.readouterr().err
+
+
+def test_the_scenes_assist_level_is_used_without_the_option(tmp_path, capsys):
+    """[inputs.autopilot] assist = 1 in the scene and no --assist: the autopilot's moments."""
+    base = SCENE.replace("speed = 11.0", "speed = 11.0\nlateral = 0.3")
+    ap, kb = tmp_path / "ap.toml", tmp_path / "kb.toml"
+    ap.write_text(base)
+    kb.write_text(base + "\n[inputs.autopilot]\nassist = 1.0\n")
+    common = ["--speed", "8", "--duration", "1.0", "--json"]
+    run_json(["play", str(ap), "--input", "autopilot", "--out", str(tmp_path / "a.npz")]
+             + common, capsys)
+    run_json(["play", str(kb), "--input", "keyboard", "--out", str(tmp_path / "k.npz")]
+             + common, capsys)
+    a, k = read_runlog(tmp_path / "a.npz"), read_runlog(tmp_path / "k.npz")
+    assert k.meta["assist"] == 1.0 and np.abs(a["m_alpha"]).max() > 1.0
+    np.testing.assert_array_equal(a["m_alpha"], k["m_alpha"])

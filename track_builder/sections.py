@@ -154,11 +154,11 @@ def equilibrium_roll(speed: float, curvature: float, slope: float = 0.0) -> floa
 
 
 # m, radius of the outer wall's bowl from the floor up to vertical. 1.0 rather than a wider
-# bowl: the ride height stays lower (1.6-1.9 m from the centre at 2-4 g), so at a curve's
-# exit the sled has less wall to come down while the section eases back to the straight's,
-# and the cross-track pendulum is stiffer (omega^2 = g_n / R_w), so it follows the moving
-# equilibrium of a clothoid more closely. Narrower bowls tilt the two runners' contact
-# normals apart (+-b / R_w rad).
+# bowl: the ride height stays lower (0.625 m + R_w times the roll: 1.7-1.9 m from the centre
+# at 2-4 g), so at a curve's exit the sled has less wall to come down while the section eases
+# back to the straight's, and the cross-track pendulum is stiffer (omega^2 = g_n / R_w), so
+# it follows the moving equilibrium of a clothoid more closely. Narrower bowls tilt the two
+# runners' contact normals apart (+-b / R_w rad).
 OUTER_WALL_RADIUS = 1.0
 OUTER_LIP = 0.3  # m, height of the lip at the top that leans in to OUTER_TOP_INCLINATION
 
