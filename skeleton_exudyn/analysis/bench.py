@@ -252,10 +252,10 @@ def _profile(case: Case, contact: str) -> dict:
     st = _stepper("exudyn", case, contact)
     st.reset()
     m = st.model
-    n0 = m.kin_evaluations
+    n0 = m.compiled.counters()["kinematics"]
     for _ in range(50):
         st.step(0.0, 0.0)
-    per_step = (m.kin_evaluations - n0) / 50
+    per_step = (m.compiled.counters()["kinematics"] - n0) / 50
     q, qd = st.coordinates()
     reps = 2000
     lam = m.normal_force_values() if st.bilateral else None
@@ -343,9 +343,9 @@ def _machine() -> dict:
 def _kernel_cost(model, q: np.ndarray, qd: np.ndarray, reps: int = 2000) -> float:
     """Microseconds of one kinematics + force evaluation inside the kernel (the call's own
     overhead, measured on cache hits, taken off)."""
-    from skeleton_exudyn.model.kernels import exudyn_force_nb
+    from skeleton_exudyn.model.entry_points import exudyn_force_nb
 
-    args = model.kernel_arguments
+    args = model.compiled.arguments
     ref = np.zeros(8)
     model.set_reference(ref)
     tq, tqd = tuple(q), tuple(qd)
@@ -432,7 +432,7 @@ def _descent(backend: str, contact: str, duration: float | None, folder: str) ->
     if tm is not None and tm.steps:
         m = stepper.model
         q, qd = stepper.coordinates()
-        evals = m.kin_evaluations / tm.steps
+        evals = m.compiled.counters()["kinematics"] / tm.steps
         kernel = _kernel_cost(m, q, qd)
         out["breakdown_us"].update(
             {
@@ -445,7 +445,11 @@ def _descent(backend: str, contact: str, duration: float | None, folder: str) ->
         out["user_function_calls_per_step"] = tm.calls / tm.steps
         out["kernel_evaluations_per_step"] = evals
         out["kernel_us_per_evaluation"] = kernel
-        out["body_queries"], out["body_queries_skipped"] = m.body_query_counts
+        counts = m.compiled.counters()
+        out["body_queries"], out["body_queries_skipped"] = (
+            counts["body_queries"],
+            counts["body_skips"],
+        )
     return out
 
 

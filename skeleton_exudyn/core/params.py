@@ -21,7 +21,7 @@ from skeleton_exudyn.core.environment import Environment
 
 G = 9.81  # m/s^2, gravity along -Z of frame N
 
-# Runner-ice laws (``model.kernels.runner_law_nb``): "thesis" (constant mu and C_s, thesis 3.3)
+# Runner-ice laws (``model.laws.runner_law_nb``): "thesis" (constant mu and C_s, thesis 3.3)
 # and "blade" (mu and the lateral coefficient scale with load and sliding speed).
 RUNNER_LAWS = ("thesis", "blade")
 LAW_EXPONENTS = (
@@ -93,7 +93,7 @@ class SledParams:
     mu_body : Coulomb friction of a body point sliding on ice (race suit and bumpers on ice;
         sport fabrics on snow 0.19-0.48, the closest measurement found).
     runner_law : "thesis" (default: constant mu and C_s, every value below then unused) or
-        "blade". The blade law (``model.kernels.runner_law_nb``): mu_front / mu_rear at
+        "blade". The blade law (``model.laws.runner_law_nb``): mu_front / mu_rear at
         the reference load m g / 4 per runner end and the reference speed law_speed_ref
         (m/s), times (N / N_ref)^-mu_load_exponent (v / v_ref)^mu_speed_exponent; lateral
         coefficient blade_cs_front / blade_cs_rear (per rad of slip, same references) times

@@ -76,7 +76,7 @@ class Provenance:
 
 
 _CONTACT = (
-    "chosen, see skeleton_exudyn.model.kernels: a numerical contact law, not a measured "
+    "chosen, see skeleton_exudyn.model.laws: a numerical contact law, not a measured "
     "property of ice (1.0 mm static penetration per runner end under a quarter of 115 kg, "
     "about 0.35 of critical damping)"
 )

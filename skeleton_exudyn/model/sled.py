@@ -7,10 +7,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from skeleton_exudyn.core.params import RUNNER_LAWS, G, SledParams
-from skeleton_exudyn.model.kernels import (
-    B_DIST,
-    B_FORCE,
-    FORCE_BLEND,
+from skeleton_exudyn.model.contact import SX, SY, SZ
+from skeleton_exudyn.model.entry_points import (
+    cm_query_nb,
+    evaluate_nb,
+    point_query_nb,
+    set_inputs_nb,
+    step_record_nb,
+)
+from skeleton_exudyn.model.forces import energy_nb
+from skeleton_exudyn.model.laws import FORCE_BLEND, PEN_RAMP, V_EPS
+from skeleton_exudyn.model.layout import (
     MODE_BILATERAL,
     MODE_COMPLIANT,
     N_BODY,
@@ -21,35 +28,18 @@ from skeleton_exudyn.model.kernels import (
     N_REC,
     N_SC,
     NQ,
-    PEN_RAMP,
     POWER_CHANNELS,
-    S_BEYOND,
-    S_DELTA,
-    S_DIST,
-    S_S,
-    S_U,
-    S_VLAT,
-    S_VLONG,
-    S_W,
-    SX,
-    SY,
-    SZ,
-    V_EPS,
     WORK_SIZE,
+    Bs,
     Ctl,
     Prm,
     Rec,
+    Sc,
     Wk,
-    cm_query_nb,
-    energy_nb,
-    evaluate_nb,
     pack_params,
-    point_query_nb,
-    set_inputs_nb,
-    step_record_nb,
-    surface_arrays,
 )
-from track_builder.surface import OUT_NORMAL, OUT_POINT, OUT_S, OUT_TS, OUT_U, OUT_W
+from skeleton_exudyn.model.surface_access import surface_arrays
+from track_builder.surface import OUT_SIZE
 
 # ---------------------------------------------------------------- the model
 
@@ -141,6 +131,42 @@ def body_points(params: SledParams, alpha: float = 0.0) -> np.ndarray:
     return np.column_stack([SX * a * np.cos(alpha / 2), SY * b, -c + SZ * a * np.sin(alpha / 2)])
 
 
+@dataclass(frozen=True)
+class CompiledInterface:
+    """How compiled code calls a :class:`SledModel`: the leading arguments of every entry
+    point of ``model.entry_points`` and the views of the work buffer its callers read.
+
+    arguments : the flat tuple (the surface's five arrays, the packed mesh's two, the work
+        buffer): ``exudyn_force_nb(*arguments, q, qd)``.
+    surface, mesh, work : the same three groups, for compiled callers that pass them on
+        (the reference solver's kernels take ``(surface, mesh, work)``).
+    force (8,), force_jacobian (8, 8), constraint_values (4,), constraint_jacobian (4, 8) :
+        what the Exudyn entry points leave in the buffer: Q; fODE2 (-dQ/dq) + fODE2_t
+        (-dQ/dqd); the gaps (m) or C_q qd (m/s); C_q. Views, valid until the next call.
+    """
+
+    arguments: tuple
+    surface: tuple
+    mesh: tuple
+    work: np.ndarray
+    force: np.ndarray
+    force_jacobian: np.ndarray
+    constraint_values: np.ndarray
+    constraint_jacobian: np.ndarray
+
+    def counters(self) -> dict[str, int]:
+        """Evaluations so far: ``kinematics`` (each four runner-end surface queries),
+        ``forces``, and the body points' surface queries ``body_queries`` made and
+        ``body_skips`` skipped (the point was provably off the ice)."""
+        ctl = self.work[Wk.CTL : Wk.CTL + N_CTL]
+        return {
+            "kinematics": int(ctl[Ctl.N_KIN]),
+            "forces": int(ctl[Ctl.N_FORCE]),
+            "body_queries": int(ctl[Ctl.BODY_QUERIES]),
+            "body_skips": int(ctl[Ctl.BODY_SKIPS]),
+        }
+
+
 class SledModel:
     """The sled on one track surface: contact geometry, force laws, Jacobians, energy.
 
@@ -149,11 +175,12 @@ class SledModel:
     surface_mode : "smooth" or "centroid" (needs ``mesh``).  contact_stiffness (N/m),
     contact_damping (N s/m): compliant law per runner end.
 
-    Everything lives in one work buffer (``model.kernels.Wk`` layout) that the compiled
+    Everything lives in one work buffer (``model.layout.Wk`` layout) that the compiled
     kernels read and write; evaluations are cached there on (q, qd), so value and Jacobian
     calls at the same state share one kinematics evaluation. A solver sets the step's
-    inputs (``set_inputs``) and calls the kernels with ``kernel_arguments``, or uses the
-    methods below; the views the methods return are valid until the next evaluation.
+    inputs (``set_inputs``) and calls the entry points (``model.entry_points``) through
+    ``compiled`` (a :class:`CompiledInterface`), or uses the methods below; the views the
+    methods return are valid until the next evaluation.
     """
 
     nq: int = NQ
@@ -208,36 +235,25 @@ class SledModel:
         self._BP, self._BS = view("BP", (4, 3)), view("BS", (4, N_BS))
         self._jac = view("JAC", (NQ, NQ))
         self._cval = view("CVAL", (4,))
-        self._cm = view("CM", (20,))
+        self._cm = view("CM", (OUT_SIZE,))
         self._cm_x = view("CM_X", (3,))
         self._rec = view("REC", (N_REC,))
         self._key_q = view("KEY", (2 * NQ,))[:NQ]
         self._key_qd = view("KEY", (2 * NQ,))[NQ:]
         self._args = (*sarr, *marr, wk)
         self._sarr, self._marr, self._smode = sarr, marr, smode
+        self.compiled = CompiledInterface(
+            arguments=self._args,
+            surface=tuple(sarr),
+            mesh=tuple(marr),
+            work=wk,
+            force=self._Q,
+            force_jacobian=self._jac,
+            constraint_values=self._cval,
+            constraint_jacobian=self._Cq,
+        )
 
-    # -- the compiled interface ----------------------------------------------
-    @property
-    def kernel_arguments(self) -> tuple:
-        """The leading arguments of every entry point of ``model.kernels`` (the surface's
-        and mesh's arrays, then the work buffer): ``exudyn_force_nb(*args, q, qd)``."""
-        return self._args
-
-    @property
-    def kernel_argument_groups(self) -> tuple[tuple, tuple, np.ndarray]:
-        """The same arguments grouped for compiled callers: (the surface's five arrays, the
-        packed mesh's two, the work buffer)."""
-        return tuple(self._sarr), tuple(self._marr), self._work
-
-    @property
-    def kin_evaluations(self) -> int:
-        """Kinematics evaluations (each four runner-end surface queries) so far."""
-        return int(self._ctl[Ctl.N_KIN])
-
-    @property
-    def body_query_counts(self) -> tuple[int, int]:
-        """(body-point surface queries made, skipped because the point was off the ice)."""
-        return int(self._ctl[Ctl.BODY_QUERIES]), int(self._ctl[Ctl.BODY_SKIPS])
+    # -- inputs and the per-step record ---------------------------------------
 
     def set_inputs(self, m_alpha: float, m_hs: float, lam: np.ndarray | None = None) -> None:
         """The step's inputs for every following evaluation: M_alpha, M_HS (N m) and, for
@@ -259,7 +275,7 @@ class SledModel:
 
     def step_record(self, q: np.ndarray, qd: np.ndarray) -> tuple[int, np.ndarray]:
         """The per-step record at the step's end state: (STOP_* code, record (N_REC,), a
-        view in the ``model.kernels.Rec`` layout); the centre of mass's surface record is
+        view in the ``model.layout.Rec`` layout); the centre of mass's surface record is
         ``cm_record()`` afterwards."""
         code = step_record_nb(*self._args, q, qd)
         return int(code), self._rec
@@ -284,7 +300,7 @@ class SledModel:
         return {f"power_{c}": float(v) for c, v in zip(POWER_CHANNELS, power, strict=True)}
 
     def cm_record(self) -> tuple[np.ndarray, np.ndarray]:
-        """Surface record (20,) of the centre of mass of the last step record or cm_query
+        """Surface record (OUT_SIZE,) of the centre of mass of the last step record or cm_query
         (``track_builder.surface`` OUT_* layout) and the point (3,) it belongs to, m
         (views)."""
         return self._cm, self._cm_x
@@ -292,15 +308,6 @@ class SledModel:
     def last_station(self) -> float:
         """Station s (m) of the centre of mass at its last query."""
         return float(self._cm_warm[0])
-
-    def exudyn_outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Views the Exudyn kernels write: Q (8,), the force Jacobian (8, 8), constraint
-        values (4,) and C_q (4, 8)."""
-        return self._Q, self._jac, self._cval, self._Cq
-
-    def force_terms(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Q (8,), dQ/dq, dQ/dqd (8, 8) and W (8, 4) of the last evaluation (views)."""
-        return self._Q, self._dQq, self._dQqd, self._W
 
     # -- kinematics ---------------------------------------------------------
     def reset_warm(self, q: np.ndarray) -> None:
@@ -366,17 +373,17 @@ class SledModel:
             v=self._V.copy(),
             n=self._N.copy(),
             c=self._C.copy(),
-            dist=S[:, S_DIST].copy(),
+            dist=S[:, Sc.DIST].copy(),
             J=self._J.copy(),
             t=self._T.copy(),
             l=self._L.copy(),
-            delta=S[:, S_DELTA].copy(),
-            v_long=S[:, S_VLONG].copy(),
-            v_lat=S[:, S_VLAT].copy(),
-            s=S[:, S_S].copy(),
-            w=S[:, S_W].copy(),
-            u=S[:, S_U].copy(),
-            beyond=S[:, S_BEYOND] > 0.5,
+            delta=S[:, Sc.DELTA].copy(),
+            v_long=S[:, Sc.VLONG].copy(),
+            v_lat=S[:, Sc.VLAT].copy(),
+            s=S[:, Sc.S].copy(),
+            w=S[:, Sc.W].copy(),
+            u=S[:, Sc.U].copy(),
+            beyond=S[:, Sc.BEYOND] > 0.5,
         )
 
     def constraint(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -389,7 +396,7 @@ class SledModel:
 
         Reuses the cached kinematics when q matches (C and C_q do not depend on qd)."""
         self._run(q, _ZERO8, 0, match_qd=False)
-        return self._S[:, S_DIST], self._Cq
+        return self._S[:, Sc.DIST], self._Cq
 
     def constraint_gamma(self, q: np.ndarray, qd: np.ndarray, h: float = 1e-6) -> np.ndarray:
         """Convective term (C_q qd)_q qd (4,), m/s^2: central difference of C_q along qd."""
@@ -450,14 +457,6 @@ class SledModel:
         )
         return self._W.copy()
 
-    def last_scalars(self) -> np.ndarray:
-        """Per-contact scalars (4, N_SC) of the last kinematics evaluation (a view; S_* layout)."""
-        return self._S
-
-    def contact_normals(self) -> np.ndarray:
-        """Surface normals (4, 3) at the runners' closest points, last evaluation (a view)."""
-        return self._N
-
     def normal_force_values(self) -> np.ndarray:
         """Normal forces (4,) of the last evaluation, N (compliant law, or |lam|)."""
         return self._Nf.copy()
@@ -469,8 +468,8 @@ class SledModel:
         bs = self._BS
         return {
             "points": self._BP.copy(),
-            "gap": bs[:, B_DIST].copy(),
-            "force": bs[:, B_FORCE].copy() if self.prm[Prm.BUMPER_K] > 0.0 else np.zeros(4),
+            "gap": bs[:, Bs.DIST].copy(),
+            "force": bs[:, Bs.FORCE].copy() if self.prm[Prm.BUMPER_K] > 0.0 else np.zeros(4),
         }
 
     def body_contact_extra(self) -> dict[str, float]:
@@ -511,11 +510,6 @@ class SledModel:
         )
         return out
 
-    def cm_station(self, q: np.ndarray) -> tuple[float, float]:
-        """Station s and lateral u (m) of the centre of mass projected on the surface."""
-        out = self.cm_query(q)
-        return float(out[OUT_S]), float(out[OUT_U])
-
     def cm_query(self, q: np.ndarray) -> np.ndarray:
         """Closest-point record (20,) of the centre of mass (warm-started; see the kernel)."""
         cm_query_nb(*self._args, float(q[0]), float(q[1]), float(q[2]))
@@ -529,155 +523,3 @@ class SledModel:
 _ZERO4 = np.zeros(4)
 _ONE4 = np.ones(4)
 _ZERO8 = np.zeros(8)
-
-
-# ---------------------------------------------------------------- initial state
-
-
-def static_gap(
-    model: SledModel, normal: np.ndarray, speed: float = 0.0, kappa_s: float = 0.0
-) -> float:
-    """Gap (m, negative = penetration) of each runner end carrying a quarter of the normal
-    load m (g n_z + v^2 kappa_s) (weight plus centripetal term of a path of normal
-    curvature kappa_s, 1/m) for the compliant contact; 0 for bilateral."""
-    if model.mode == MODE_BILATERAL:
-        return 0.0
-    load = model.params.mass * max(G * float(normal[2]) + speed * speed * kappa_s, 0.0) / 4.0
-    return -load / model.contact_stiffness
-
-
-def _track_rotation_rate(surface, s: float, w: float, speed: float) -> np.ndarray:
-    """Angular velocity (3,) in N, rad/s, of the surface frame (t_s, t_w, n) carried along s
-    at fixed w at ``speed`` m/s: what a sled following the track turns at."""
-    if getattr(surface, "evaluate", None) is None:
-        return np.zeros(3)
-    h = 0.05
-    ev = surface.evaluate(np.array([s - h, s + h]), np.array([w, w]))
-    frames = [np.column_stack([ev.t_s[i], ev.t_w[i], ev.normal[i]]) for i in range(2)]
-    rate = (frames[1] - frames[0]) / (2 * h) @ (0.5 * (frames[0] + frames[1])).T
-    omega_s = 0.5 * np.array(
-        [rate[2, 1] - rate[1, 2], rate[0, 2] - rate[2, 0], rate[1, 0] - rate[0, 1]]
-    )
-    ds_dt = speed / max(float(np.linalg.norm(ev.point[1] - ev.point[0]) / (2 * h)), 1e-9)
-    return omega_s * ds_dt
-
-
-def initial_state(model: SledModel, surface, start) -> tuple[np.ndarray, np.ndarray]:
-    """Initial (q0, qd0) (8,) at ``start`` (StartSpec), section 4.3.1.
-
-    The centre of mass is put c above the surface point at (start.station, start.lateral),
-    body z' along the normal, x' along the track tangent turned by start.heading; a
-    Gauss-Newton iteration (pseudo-inverse) moves q onto the contacts (bilateral: C = 0;
-    compliant: the static penetration under weight and centripetal load) and the unit
-    quaternion. The velocity, start.speed along the track tangent with the angular velocity
-    of the track frame along s (zero on a straight, v / R about the curve axis in an arc),
-    is projected (pseudo-inverse) onto C_q qd = 0, e . e_dot = 0.
-    """
-    if getattr(start, "state", None) is not None:
-        return given_state(model, start.state)
-    from skeleton_exudyn.model.kinematics import from_matrix, g_global
-
-    evaluate = getattr(surface, "evaluate", None)
-    grid = getattr(surface, "grid", None)
-    w0 = start.lateral
-    if evaluate is not None:
-        w0 = surface.w_at_lateral(start.station, start.lateral)
-        guess = np.asarray(evaluate(np.array([start.station]), np.array([w0])).point)[0]
-    elif grid is not None:
-        guess = grid.point_at(start.station, start.lateral)
-    else:
-        guess = np.array([start.station, start.lateral, 0.0])
-    out = model.surface_point(guess, start.station, w0)
-    c, n, ts = (
-        out[OUT_POINT : OUT_POINT + 3],
-        out[OUT_NORMAL : OUT_NORMAL + 3],
-        out[OUT_TS : OUT_TS + 3],
-    )
-    ts = ts - (ts @ n) * n
-    ts /= np.linalg.norm(ts)
-    ys = np.cross(n, ts)
-    ch, sh = np.cos(start.heading), np.sin(start.heading)
-    xb = ch * ts + sh * ys
-    yb = np.cross(n, xb)
-    rot = np.column_stack([xb, yb, n])
-    q = np.zeros(8)
-    q[3:7] = from_matrix(rot)
-    # normal curvature of the path along s from the smooth surface (the centroid lookup's
-    # record holds a face index in that slot)
-    kappa = (
-        float(np.asarray(evaluate(np.array([out[OUT_S]]), np.array([out[OUT_W]])).kappa_s)[0])
-        if evaluate is not None
-        else 0.0
-    )
-    target = static_gap(model, n, start.speed, kappa)
-    q[:3] = c + n * (model.params.c - target)
-    model.reset_warm(q)
-    model.set_cm_warm(out[OUT_S], out[OUT_W])
-    for _ in range(30):
-        dist, cq = model.constraint(q)
-        e = q[3:7]
-        r = np.concatenate([dist - target, [e @ e - 1.0]])
-        if np.max(np.abs(r)) < 1e-12:
-            break
-        a = np.vstack([cq, np.concatenate([np.zeros(3), 2.0 * e, [0.0]])])
-        q -= np.linalg.pinv(a) @ r
-    else:
-        raise ValueError(f"initial position did not converge at station {start.station} m")
-    q[3:7] /= np.linalg.norm(q[3:7])
-    # velocity along the track tangent at the centre of mass, projected
-    outc = model.cm_query(q)
-    tc = outc[6:9] - (outc[6:9] @ outc[3:6]) * outc[3:6]
-    tc /= np.linalg.norm(tc)
-    qd = np.zeros(8)
-    qd[:3] = start.speed * tc
-    omega = _track_rotation_rate(surface, float(outc[12]), float(outc[13]), start.speed)
-    qd[3:7] = g_global(q[3:7]).T @ omega / 4.0
-    _, cq = model.constraint(q)
-    a = np.vstack([cq, np.concatenate([np.zeros(3), q[3:7], [0.0]])])
-    qd -= np.linalg.pinv(a) @ (a @ qd)
-    model.invalidate()
-    return q, qd
-
-
-def given_state(model: SledModel, state) -> tuple[np.ndarray, np.ndarray]:
-    """(q0, qd0) (8,) of a given state (SledState: pos m, quat, vel m/s, omega rad/s in N,
-    alpha rad, alpha_dot rad/s), e.g. interpolated from a run log.
-
-    The quaternion is normalised and its rate made consistent with omega and e . e_dot = 0.
-    Bilateral contacts: the position is moved onto C = 0 and the velocity projected onto
-    C_q qd = 0 (pseudo-inverse, as in :func:`initial_state`), since an interpolated state is
-    slightly off the constraints; a compliant state is used as it is (its penetration and
-    normal velocity are part of the state).
-    """
-    from skeleton_exudyn.model.kinematics import g_global
-
-    q = np.zeros(8)
-    q[:3] = np.asarray(state.pos, dtype=float)
-    e = np.asarray(state.quat, dtype=float)
-    norm = float(np.linalg.norm(e))
-    if not (np.all(np.isfinite(q[:3])) and np.isfinite(norm) and norm > 0.5):
-        raise ValueError(f"given start state is not usable: pos {state.pos}, quat {state.quat}")
-    q[3:7] = e / norm
-    q[7] = float(state.alpha)
-    qd = np.zeros(8)
-    qd[:3] = np.asarray(state.vel, dtype=float)
-    qd[3:7] = g_global(q[3:7]).T @ np.asarray(state.omega, dtype=float) / 4.0
-    qd[7] = float(state.alpha_dot)
-    model.reset_warm(q)
-    model.cm_query(q)
-    if model.mode == MODE_BILATERAL:
-        for _ in range(30):
-            dist, cq = model.constraint(q)
-            r = np.concatenate([dist, [q[3:7] @ q[3:7] - 1.0]])
-            if np.max(np.abs(r)) < 1e-12:
-                break
-            a = np.vstack([cq, np.concatenate([np.zeros(3), 2.0 * q[3:7], [0.0]])])
-            q -= np.linalg.pinv(a) @ r
-        else:
-            raise ValueError("given start state could not be put on the runner constraints")
-        q[3:7] /= np.linalg.norm(q[3:7])
-        _, cq = model.constraint(q)
-        a = np.vstack([cq, np.concatenate([np.zeros(3), q[3:7], [0.0]])])
-        qd -= np.linalg.pinv(a) @ (a @ qd)
-    model.invalidate()
-    return q, qd

@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from skeleton_exudyn.model.kernels import POWER_CHANNELS
+from skeleton_exudyn.model.layout import POWER_CHANNELS
 
 # budget key -> the power channels it sums
 BUDGET = {

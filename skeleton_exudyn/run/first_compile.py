@@ -25,14 +25,20 @@ from skeleton_exudyn.run.scene import Scene
 
 
 def _kernel_modules(backend: str) -> list[ModuleType]:
-    import skeleton_exudyn.model.kernels as model_kernels
+    import skeleton_exudyn.model.contact as contact
+    import skeleton_exudyn.model.entry_points as entry_points
+    import skeleton_exudyn.model.forces as forces
+    import skeleton_exudyn.model.laws as laws
+    import skeleton_exudyn.model.layout as layout
+    import skeleton_exudyn.model.surface_access as surface_access
     import track_builder.surface as surface
 
-    mods = [model_kernels, surface]
+    mods = [layout, laws, surface_access, contact, forces, entry_points, surface]
     if backend == "reference":
+        import skeleton_exudyn.solvers.alpha_kernels as alpha_kernels
         import skeleton_exudyn.solvers.reference_kernels as reference_kernels
 
-        mods.append(reference_kernels)
+        mods += [alpha_kernels, reference_kernels]
     return mods
 
 

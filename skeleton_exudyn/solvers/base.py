@@ -14,7 +14,7 @@ from skeleton_exudyn.core.errors import (
 )
 from skeleton_exudyn.core.params import SledParams
 from skeleton_exudyn.core.stepping import SledState, StepDiagnostics
-from skeleton_exudyn.model.kernels import (
+from skeleton_exudyn.model.layout import (
     MAX_CM_DISTANCE,
     MIN_UPRIGHT,
     N_POWER,
@@ -85,7 +85,7 @@ def model_for_solver(params: SledParams, surface, solver, mesh=None) -> SledMode
 def stop_error(code: int, value: float, t: float, s: float) -> PhysicsError | None:
     """The PhysicsError of a step record's STOP_* code (None for STOP_OK).
 
-    The rules (``model.kernels.step_record_nb``): non-finite state or forces; a contact past
+    The rules (``model.entry_points.step_record_nb``): non-finite state or forces; a contact past
     the wall top; body z' more than 60 deg from the mean surface normal under the four
     runners (overturned); the centre of mass more than MAX_CM_DISTANCE m from the surface.
     """
@@ -156,7 +156,7 @@ class SledStepperBase:
         normal forces as set for it; raises the stop rules' PhysicsError.
 
         One compiled call evaluates forces (usually a cache hit), the centre of mass's
-        surface record, the energy and the stop rules (``model.kernels.step_record_nb``).
+        surface record, the energy and the stop rules (``model.entry_points.step_record_nb``).
         """
         code, rec = self.model.step_record(q, qd)
         if code != STOP_OK:

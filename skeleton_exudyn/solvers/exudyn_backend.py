@@ -5,7 +5,7 @@ NodeGenericODE2 for alpha; every applied force (gravity, drag, friction, steerin
 torsion and, for ``compliant``, the runner normal forces) in one ObjectGenericODE2 force user
 function with a Jacobian user function; for ``bilateral`` the four runner constraints in one
 ObjectConnectorCoordinateVector with constraint and Jacobian user functions. Each user
-function is one compiled call on the model's work buffer (``model.kernels.exudyn_*``; the
+function is one compiled call on the model's work buffer (``model.entry_points.exudyn_*``; the
 evaluation cache is in the buffer, the Jacobian is formed only in the Jacobian function).
 
 Stepping is one ``SolveSteps`` per call at a fixed dt so that the steering inputs can change
@@ -26,14 +26,14 @@ import numpy as np
 from skeleton_exudyn.core.errors import SolverFailure
 from skeleton_exudyn.core.params import SledParams
 from skeleton_exudyn.core.stepping import SledState, StepDiagnostics
-from skeleton_exudyn.model.kernels import (
+from skeleton_exudyn.model.entry_points import (
     exudyn_constraint_jacobian_nb,
     exudyn_constraint_nb,
     exudyn_force_jacobian_nb,
     exudyn_force_nb,
 )
 from skeleton_exudyn.model.rigidbody import quadratic_velocity, sled_mass_matrix
-from skeleton_exudyn.model.sled import initial_state
+from skeleton_exudyn.model.start import initial_state
 from skeleton_exudyn.solvers.base import SledStepperBase
 
 
@@ -144,12 +144,13 @@ class ExudynStepper(SledStepperBase):
     def _user_functions(self, q0: np.ndarray, qd0: np.ndarray) -> tuple:
         """(force, force Jacobian, constraint, constraint Jacobian) user functions: one
         compiled call each on the model's work buffer (its evaluation cache lives there)."""
-        args = self.model.kernel_arguments
+        compiled = self.model.compiled
+        args = compiled.arguments
         if self.floor:
             self.model.set_inputs(0.0, 0.0, self._lam if self.bilateral else None)
             exudyn_force_nb(*args, tuple(q0 - self._ref), tuple(qd0))
             exudyn_constraint_jacobian_nb(*args, tuple(q0), tuple(qd0))
-            fq, _, _, cj = (a.copy() for a in self.model.exudyn_outputs())
+            fq, cj = compiled.force.copy(), compiled.constraint_jacobian.copy()
             fj, c0 = np.zeros((8, 8)), np.zeros(4)
             return (
                 lambda mbs, t, item, q, q_t: fq,
@@ -159,7 +160,8 @@ class ExudynStepper(SledStepperBase):
             )
         force_nb, jac_nb = exudyn_force_nb, exudyn_force_jacobian_nb
         con_nb, con_jac_nb = exudyn_constraint_nb, exudyn_constraint_jacobian_nb
-        q_out, jac_out, c_out, cq_out = self.model.exudyn_outputs()
+        q_out, jac_out = compiled.force, compiled.force_jacobian
+        c_out, cq_out = compiled.constraint_values, compiled.constraint_jacobian
         if self.use_iterate:
             model, index = self.model, self._ae_index
 

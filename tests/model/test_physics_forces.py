@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from skeleton_exudyn.core.params import G, SledParams
-from skeleton_exudyn.model.kernels import (
+from skeleton_exudyn.model.laws import (
     damping_ramp_nb,
     normal_law_nb,
     saturate_nb,

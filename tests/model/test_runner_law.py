@@ -1,4 +1,4 @@
-"""The runner-ice laws (``model.kernels.runner_law_nb``): the thesis constants, the blade
+"""The runner-ice laws (``model.laws.runner_law_nb``): the thesis constants, the blade
 law's load and speed scaling and its derivatives, the law on a straight incline against the
 1D ODE, the energy balance under it, and the scene field."""
 
@@ -10,7 +10,8 @@ from scipy.integrate import solve_ivp
 
 from skeleton_exudyn.core.errors import SceneError
 from skeleton_exudyn.core.params import G, SledParams
-from skeleton_exudyn.model.kernels import FORCE_BLEND, Prm, runner_law_nb
+from skeleton_exudyn.model.laws import FORCE_BLEND, runner_law_nb
+from skeleton_exudyn.model.layout import Prm
 from skeleton_exudyn.model.sled import param_vector
 from skeleton_exudyn.run.scene import SolverSpec, StartSpec, scene_from_dict
 from skeleton_exudyn.solvers.exudyn_backend import ExudynStepper

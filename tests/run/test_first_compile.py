@@ -29,12 +29,12 @@ def test_the_every_step_kernels_exist() -> None:
     look for nothing and never warm up)."""
     from numba.core.registry import CPUDispatcher
 
-    import skeleton_exudyn.model.kernels as model_kernels
+    import skeleton_exudyn.model.entry_points as entry_points
     import skeleton_exudyn.solvers.reference_kernels as reference_kernels
     from skeleton_exudyn.run import first_compile
 
     names = {n for v in first_compile._EVERY_STEP.values() for n in v}
     names |= {n for v in first_compile._EVERY_STEP_CONTACT.values() for n in v}
     for n in names:
-        f = getattr(model_kernels, n, None) or getattr(reference_kernels, n, None)
+        f = getattr(entry_points, n, None) or getattr(reference_kernels, n, None)
         assert isinstance(f, CPUDispatcher), n

@@ -17,7 +17,7 @@ from skeleton_exudyn.model.rigidbody import (
     rotational_energy,
     sled_mass_matrix,
 )
-from skeleton_exudyn.solvers.reference import AlphaParameters, Evaluation, GeneralizedAlpha
+from skeleton_exudyn.solvers.alpha import AlphaParameters, Evaluation, GeneralizedAlpha
 
 G = 9.81
 

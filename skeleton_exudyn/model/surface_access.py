@@ -1,0 +1,71 @@
+"""Surface access of the kernels: the closest-point query and the packed arrays of a surface.
+
+The smooth surface's five arrays (``Surface.arrays``) and a triangle mesh's nine arrays
+(``TrackMesh.arrays``, packed into two) are what every entry point takes first.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from skeleton_exudyn.model.layout import SURF_CENTROID, SURF_SMOOTH
+from track_builder.mesh import centroid_lookup_nb
+from track_builder.surface import closest_point_nb
+
+MESH_HEADER = 5  # mi[:5] = faces F, stations K, section points I, s bins, w bins
+
+
+def pack_mesh(arrays: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """``TrackMesh.arrays`` (centroids, normals, tangents, bitangents (F, 3), s (K,), w (I,),
+    u (K, I), s_bins, w_bins) packed into one float64 and one int64 array (``mesh_tuple_nb``
+    unpacks them as views): two kernel arguments instead of nine."""
+    cen, nor, tan, bit, s, w, u, sb, wb = arrays
+    mf = np.concatenate([np.ravel(a) for a in (cen, nor, tan, bit, s, w, u)]).astype(np.float64)
+    head = [len(cen), len(s), len(w), len(sb), len(wb)]
+    mi = np.concatenate([np.array(head), sb, wb]).astype(np.int64)
+    return mf, mi
+
+
+@njit(cache=True, inline="always")
+def mesh_tuple_nb(mf, mi):
+    """The mesh arrays (as ``TrackMesh.arrays``) as views of ``pack_mesh``'s two arrays."""
+    f, k, n, nsb, nwb = mi[0], mi[1], mi[2], mi[3], mi[4]
+    cen = mf[0 : 3 * f].reshape((f, 3))
+    nor = mf[3 * f : 6 * f].reshape((f, 3))
+    tan = mf[6 * f : 9 * f].reshape((f, 3))
+    bit = mf[9 * f : 12 * f].reshape((f, 3))
+    o = 12 * f
+    s = mf[o : o + k]
+    w = mf[o + k : o + k + n]
+    u = mf[o + k + n : o + k + n + k * n].reshape((k, n))
+    sb = mi[MESH_HEADER : MESH_HEADER + nsb]
+    wb = mi[MESH_HEADER + nsb : MESH_HEADER + nsb + nwb]
+    return cen, nor, tan, bit, s, w, u, sb, wb
+
+
+@njit(cache=True)
+def surface_query_nb(sarr, marr, smode, x0, x1, x2, s0, w0, out):
+    """The surface's closest-point query of (x0, x1, x2) started at (s0, w0) into out (OUT_*):
+    ``closest_point_nb`` on the bicubic surface (sarr = ``Surface.arrays``) or, smode
+    SURF_CENTROID, the thesis's nearest triangle centroid (marr = ``TrackMesh.arrays``)."""
+    if smode == SURF_CENTROID:
+        return centroid_lookup_nb(marr, x0, x1, x2, s0, w0, out)
+    return closest_point_nb(sarr, x0, x1, x2, s0, w0, out)
+
+
+# the packed mesh of the smooth surface's runs: no faces
+EMPTY_MESH = (np.zeros(0), np.zeros(MESH_HEADER, dtype=np.int64))
+
+
+def surface_arrays(surface, mesh=None, mode: str = "smooth") -> tuple[tuple, tuple, int]:
+    """The kernels' surface arguments: (Surface.arrays, packed mesh, SURF_* mode).
+
+    ``mode`` "smooth": closest point on the bicubic surface; "centroid": the thesis's
+    nearest triangle centroid of ``mesh`` (a ``TrackMesh``).
+    """
+    if mode == "centroid":
+        if mesh is None:
+            raise ValueError("surface mode 'centroid' needs the track's triangle mesh")
+        return tuple(surface.arrays), pack_mesh(tuple(mesh.arrays)), SURF_CENTROID
+    return tuple(surface.arrays), EMPTY_MESH, SURF_SMOOTH
