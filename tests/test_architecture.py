@@ -4,10 +4,15 @@
 * inside ``skeleton_exudyn`` each layer imports only itself and the layers below it
   (core < model < solvers < control < run < studies < analysis < ui < envs < cli), so
   ``model`` and ``solvers`` import nothing of ``run``, ``analysis``, ``ui`` or ``cli``;
-  ``studies`` (what runs many simulations: the line optimizer) sits on ``run`` (the sweep
-  runner and the run loop) and below ``analysis`` (which reads run logs only); ``envs`` (the
-  Gymnasium environment) sits above ``ui`` because its ``rgb_array`` frames are the play
-  renderer's (``ui.offscreen``), and below ``cli``;
+  ``studies`` (what simulates many descents: the sweep runner, bands, calibration, the line
+  optimizer) sits on ``run`` (scenes and the one run loop, ``run.session``) and below
+  ``analysis`` (which reads run logs only); ``envs`` (the Gymnasium environment) sits above
+  ``ui`` because its ``rgb_array`` frames are the play renderer's (``ui.offscreen``), and below
+  ``cli``;
+* ``studies`` is imported by ``cli`` (the commands that start studies) and by ``analysis`` only
+  for reading a study's results: an ``analysis`` module may import a ``studies`` module only if
+  that module does not reach the run loop (``run.session``) through its imports, so
+  ``analysis`` never simulates through the studies layer; ``ui`` and ``envs`` import none of it;
 * only ``ui`` imports pygame;
 * no import cycles between modules (imports inside functions included: a cycle broken only
   by importing late is still a cycle in the design).
@@ -122,17 +127,113 @@ def test_track_builder_imports_nothing_of_the_simulator() -> None:
     assert {m: i for m, i in bad.items() if i} == {}
 
 
-def test_each_layer_imports_only_itself_and_the_layers_below() -> None:
+def internal_graph() -> dict[str, set[str]]:
+    """Module -> the modules of this source tree it imports."""
+    return {m: internal(imp) for m, imp in MODULES.items()}
+
+
+def layer_violations(graph: dict[str, set[str]]) -> list[str]:
+    """Imports from a layer into a layer above it (the back-arrows)."""
     bad = []
-    for m, imp in MODULES.items():
+    for m, imp in graph.items():
         own = layer(m)
         if own is None:
             continue
-        for i in internal(imp):
+        for i in sorted(imp):
             other = layer(i)
             if other is not None and other > own:
                 bad.append(f"{m} ({LAYERS[own]}) imports {i} ({LAYERS[other]})")
-    assert bad == []
+    return bad
+
+
+def test_each_layer_imports_only_itself_and_the_layers_below() -> None:
+    assert layer_violations(internal_graph()) == []
+
+
+RUN_LOOP = "skeleton_exudyn.run.session"
+"""The one run loop: every simulation goes through it (``run_scene``, ``make_stepper``)."""
+STUDIES_IMPORTERS = ("studies", "analysis", "cli")
+"""Layers that may import ``studies`` (``analysis`` only what does not reach the run loop)."""
+
+
+def reaches(graph: dict[str, set[str]], start: str, target: str) -> bool:
+    """True if ``start`` imports ``target`` directly or through other modules."""
+    seen, todo = set(), [start]
+    while todo:
+        n = todo.pop()
+        if n == target:
+            return True
+        if n not in seen:
+            seen.add(n)
+            todo.extend(graph.get(n, ()))
+    return False
+
+
+def studies_violations(graph: dict[str, set[str]]) -> list[str]:
+    """Imports of ``studies`` that the studies rule refuses (see the module docstring)."""
+    bad = []
+    for m, imp in graph.items():
+        own = layer(m)
+        if own is None or LAYERS[own] == "studies":
+            continue
+        for i in sorted(imp):
+            if layer(i) is None or LAYERS[layer(i)] != "studies":
+                continue
+            if LAYERS[own] not in STUDIES_IMPORTERS:
+                bad.append(f"{m} ({LAYERS[own]}) imports {i}: only {STUDIES_IMPORTERS} may")
+            elif LAYERS[own] == "analysis" and reaches(graph, i, RUN_LOOP):
+                bad.append(f"{m} (analysis) imports {i}, which reaches the run loop {RUN_LOOP}")
+    return bad
+
+
+def test_studies_are_imported_by_the_commands_and_read_by_analysis_only() -> None:
+    graph = internal_graph()
+    assert RUN_LOOP in graph
+    assert studies_violations(graph) == []
+    # the rule has something to hold: the sweep runner simulates, analysis reads its results
+    assert reaches(graph, "skeleton_exudyn.studies.sweep", RUN_LOOP)
+    assert "skeleton_exudyn.studies.sweep_store" in graph["skeleton_exudyn.analysis.sweep_report"]
+
+
+def _fake(edges: dict[str, set[str]]) -> dict[str, set[str]]:
+    """A fake import graph over this tree's layers (prefix ``skeleton_exudyn.``)."""
+    full = {
+        f"skeleton_exudyn.{m}": {f"skeleton_exudyn.{i}" for i in imp} for m, imp in edges.items()
+    }
+    for imp in list(full.values()):
+        for i in imp:
+            full.setdefault(i, set())
+    return full
+
+
+def test_the_rules_catch_a_back_arrow_into_studies() -> None:
+    # the run loop importing the sweep runner: a back-arrow from run into studies
+    graph = _fake({"run.session": {"studies.sweep"}, "studies.sweep": {"run.scene"}})
+    assert layer_violations(graph) == [
+        "skeleton_exudyn.run.session (run) imports skeleton_exudyn.studies.sweep (studies)"
+    ]
+    assert len(studies_violations(graph)) == 1
+    # studies reaching up into analysis (the band ranking with the sweep report's fit)
+    up = _fake({"studies.band": {"analysis.sweep_report"}})
+    assert len(layer_violations(up)) == 1
+
+
+def test_the_studies_rule_catches_analysis_simulating_through_studies() -> None:
+    chain = {
+        "studies.sweep": {"studies.sweep_worker", "studies.sweep_store"},
+        "studies.sweep_worker": {"run.session"},
+        "studies.sweep_store": {"studies.sweep_file"},
+        "studies.sweep_file": {"run.scene"},
+    }
+    reader = _fake({**chain, "analysis.sweep_report": {"studies.sweep_store"}})
+    assert studies_violations(reader) == []
+    runner = _fake({**chain, "analysis.band": {"studies.sweep"}})  # through sweep_worker
+    assert studies_violations(runner) == [
+        "skeleton_exudyn.analysis.band (analysis) imports skeleton_exudyn.studies.sweep, which "
+        "reaches the run loop skeleton_exudyn.run.session"
+    ]
+    view = _fake({**chain, "ui.play": {"studies.sweep_store"}})  # above, but not an importer
+    assert len(studies_violations(view)) == 1 and layer_violations(view) == []
 
 
 def test_only_ui_imports_pygame() -> None:

@@ -33,7 +33,9 @@ from typing import Any
 import numpy as np
 
 from skeleton_exudyn.analysis.report import publish
-from skeleton_exudyn.run.sweep import SweepError, read_sweep_meta
+from skeleton_exudyn.studies.sensitivity import sensitivity
+from skeleton_exudyn.studies.sweep_file import SweepError
+from skeleton_exudyn.studies.sweep_store import read_sweep_meta
 from track_builder.files import check_folder_target, make_temp_dir, open_input
 
 
@@ -74,47 +76,6 @@ def varied_numeric(df, axes: list[str]) -> list[str]:
         if len(col) and numeric.all() and col.astype(float).nunique() > 1:
             out.append(a)
     return out
-
-
-def sensitivity(x: np.ndarray, y: np.ndarray, names: list[str]) -> dict[str, Any]:
-    """Linear least-squares fit y = b0 + x @ b (see the module docstring).
-
-    x : (n, p) parameter values.  y : (n,) finish times, s.  Needs n > p + 1 for standard
-    errors; with n <= p the fit is not made (``parameters`` empty, ``note`` says why).
-    """
-    n, p = x.shape
-    if p == 0 or n <= p:
-        return {
-            "runs": n,
-            "r2": None,
-            "parameters": {},
-            "note": f"{n} finished runs for {p} parameters",
-        }
-    design = np.column_stack([np.ones(n), x])
-    coef, *_ = np.linalg.lstsq(design, y, rcond=None)
-    resid = y - design @ coef
-    ss_tot = float(np.sum((y - y.mean()) ** 2))
-    r2 = 1.0 - float(resid @ resid) / ss_tot if ss_tot > 0 else None
-    stderr = np.full(p + 1, np.nan)
-    if n > p + 1:
-        sigma2 = float(resid @ resid) / (n - p - 1)
-        cov = sigma2 * np.linalg.pinv(design.T @ design)
-        stderr = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    params = {}
-    for j, name in enumerate(names):
-        mean = float(x[:, j].mean())
-        b = float(coef[j + 1])
-        params[name] = {
-            "per_unit": b,
-            "per_10_percent": b * 0.1 * mean,
-            "per_10_percent_of_range": b * 0.1 * float(np.ptp(x[:, j])),
-            "stderr_per_unit": None if not np.isfinite(stderr[j + 1]) else float(stderr[j + 1]),
-            "mean": mean,
-            "low": float(x[:, j].min()),
-            "high": float(x[:, j].max()),
-        }
-    note = "" if n > p + 1 else f"{n} runs for {p} parameters: exact fit, no standard errors"
-    return {"runs": n, "r2": r2, "intercept": float(coef[0]), "parameters": params, "note": note}
 
 
 def curve_label(station: float, curves: list[tuple[int, float, float]]) -> str:

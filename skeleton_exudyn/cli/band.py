@@ -28,8 +28,8 @@ def add_parser(sub) -> None:
 
 def cmd_band(args: argparse.Namespace) -> int:
     """Run the band's descents and print the percentiles and the sensitivity ranking."""
-    from skeleton_exudyn.analysis.band import format_band, run_band
-    from skeleton_exudyn.run.sweep import SweepError
+    from skeleton_exudyn.studies.band import format_band, run_band
+    from skeleton_exudyn.studies.sweep_file import SweepError
 
     runner = runner_options(args, SweepError)
     summary = run_band(

@@ -24,12 +24,8 @@ def add_parser(sub) -> None:
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
     """Run the fit; print fitted values, uncertainty, residuals, runs and warnings."""
-    from skeleton_exudyn.analysis.calibrate import (
-        CalibrationError,
-        CalibrationInterrupted,
-        calibrate,
-        load_calibration,
-    )
+    from skeleton_exudyn.studies.calibrate import CalibrationInterrupted, calibrate
+    from skeleton_exudyn.studies.calibration_file import CalibrationError, load_calibration
 
     runner = runner_options(args, CalibrationError)
     spec = load_calibration(args.calib)

@@ -33,7 +33,8 @@ def add_parsers(sub) -> None:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Run the sweep; 0 when every run has its row, 130 when interrupted (rows kept)."""
-    from skeleton_exudyn.run.sweep import SweepError, load_sweep, run_sweep
+    from skeleton_exudyn.studies.sweep import run_sweep
+    from skeleton_exudyn.studies.sweep_file import SweepError, load_sweep
 
     runner = runner_options(args, SweepError)
     spec = load_sweep(args.sweep)

@@ -2,6 +2,6 @@
 
 Scenes (``scene``: TOML, validated before anything runs), the one track loader, the run
 wiring and session shared by ``skeleton run`` and play (``session``), the run log writer and
-reader (``runlog``), the figures of a run result (``results``), sweeps on Dask (``sweep``)
-and the local run history (``history``).
+reader (``runlog``), the figures of a run result (``results``) and the local run history
+(``history``). Many runs at once (sweeps, bands, calibration) are the studies layer's.
 """

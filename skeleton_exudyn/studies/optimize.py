@@ -12,7 +12,7 @@ gains: the optimizer changes where the sled is steered to, never the physics.
 
 Each candidate is one descent of the scene with ``inputs.autopilot.line`` set to its CSV,
 run in batches of one CMA-ES generation on the sweep runner
-(:func:`skeleton_exudyn.run.sweep.run_batch`). The cost is the finish time (s); a descent
+(:func:`skeleton_exudyn.studies.sweep.run_batch`). The cost is the finish time (s); a descent
 that does not finish costs 200 s plus 0.5 s per metre short of the finish, worse than any
 finish and still ordered by how far it got. The search is deterministic (seeded CMA-ES on a
 deterministic simulator), so a resumed search replays the same generations: every
@@ -241,7 +241,8 @@ def optimize(
     """
     import cma
 
-    from skeleton_exudyn.run.sweep import run_batch, sweep_client
+    from skeleton_exudyn.studies.sweep import run_batch
+    from skeleton_exudyn.studies.sweep_cluster import sweep_client
 
     if budget < 2:
         raise ValueError(f"budget must be >= 2 descents, got {budget!r}")
@@ -450,7 +451,8 @@ def check_line(
     """
     from dataclasses import replace
 
-    from skeleton_exudyn.run.sweep import load_sweep, points, run_batch
+    from skeleton_exudyn.studies.sweep import run_batch
+    from skeleton_exudyn.studies.sweep_file import load_sweep, points
 
     line_path = str(Path(line).resolve())
     auto = {"inputs.mode": "autopilot"}

@@ -12,7 +12,7 @@ import pytest
 
 from skeleton_exudyn.analysis.sweep_report import curve_label, sensitivity, sweep_report
 from skeleton_exudyn.cli.main import main
-from skeleton_exudyn.run.sweep import SweepError
+from skeleton_exudyn.studies.sweep_file import SweepError
 
 SCENES = Path(__file__).resolve().parents[2] / "scenes"
 

@@ -68,7 +68,7 @@ def test_other_oversized_sweeps(tmp_path: Path, capsys, extra: str, body: str, f
 
 
 def test_max_runs_overrides_the_cap(tmp_path: Path) -> None:
-    from skeleton_exudyn.run.sweep import SweepError, load_sweep
+    from skeleton_exudyn.studies.sweep_file import SweepError, load_sweep
 
     body = '"sled.mu_rear" = { start = 0.001, stop = 0.01, num = 3 }\n'
     body += '"start.speed" = { start = 5.0, stop = 6.0, num = 4 }\n'

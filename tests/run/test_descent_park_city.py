@@ -114,7 +114,7 @@ def test_randomized_descents(scene, track, tmp_path):
     +-0.3 m, every autopilot gain at 0.8-1.2 times its default; seeded) on the sweep runner:
     every run finishes, each slower than a frictionless point mass on the profile from its own
     start speed and below that point mass's top speed. Prints the spread of finish times."""
-    from skeleton_exudyn.run.sweep import run_sweep
+    from skeleton_exudyn.studies.sweep import run_sweep
 
     sweep = Path(__file__).resolve().parents[2] / "scenes" / "sweeps" / "park_city_randomized.toml"
     df = run_sweep(sweep, out=tmp_path / "sweep", progress=False)

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-import skeleton_exudyn.run.sweep as sweep
+import skeleton_exudyn.studies.sweep as sweep
 from skeleton_exudyn.cli.main import main
 from skeleton_exudyn.control.autopilot import read_line
 from skeleton_exudyn.run.runlog import read_runlog

@@ -1,7 +1,7 @@
 """Uncertainty band of a descent: percentiles of its outcomes over sampled unknowns, and which
 unknown matters most (``skeleton band BAND.toml [--samples N] [--workers N] [--json]``).
 
-A band file is a sweep file (see :mod:`skeleton_exudyn.run.sweep`; ``mode = "random"`` or
+A band file is a sweep file (see :mod:`skeleton_exudyn.studies.sweep_file`; ``mode = "random"`` or
 ``"lhs"``) whose axes are the unknowns with the ranges their sources or rules allow: geometry
 knobs of a rule-generated track (``track.<knob>``, :data:`track_builder.rules.KNOBS`) and
 sled or start parameters. The runs go out on the sweep runner; from the result table this
@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from skeleton_exudyn.analysis.sweep_report import sensitivity
+from skeleton_exudyn.studies.sensitivity import sensitivity
 from track_builder.files import write_atomic
 
 PERCENTILES = (5, 25, 50, 75, 95)
@@ -141,7 +141,8 @@ def run_band(
     """Run a band file on the sweep runner and write ``band.json`` beside its results."""
     from dataclasses import replace
 
-    from skeleton_exudyn.run.sweep import SweepError, load_sweep, run_sweep
+    from skeleton_exudyn.studies.sweep import run_sweep
+    from skeleton_exudyn.studies.sweep_file import SweepError, load_sweep
 
     spec = load_sweep(path)
     if spec.mode == "grid":

@@ -11,7 +11,8 @@ import pandas as pd
 import pytest
 
 from skeleton_exudyn.analysis.sweep_report import read_sweep
-from skeleton_exudyn.run.sweep import SweepError, _Store
+from skeleton_exudyn.studies.sweep_file import SweepError
+from skeleton_exudyn.studies.sweep_store import ResultStore
 
 
 @dataclass
@@ -23,9 +24,9 @@ class _Run:  # what the store reads of a SweepRun
 COLUMNS = ["run_id", "x", "stop_reason", "finished", "sim_time"]
 
 
-def _store(out: Path, ids: list[str]) -> _Store:
+def _store(out: Path, ids: list[str]) -> ResultStore:
     runs = [_Run(i, {"x": j}) for j, i in enumerate(ids)]
-    return _Store(out, COLUMNS, runs, {"name": "s", "scene": None})
+    return ResultStore(out, COLUMNS, runs, {"name": "s", "scene": None})
 
 
 def _rows(ids: list[str]) -> dict[str, dict]:

@@ -10,8 +10,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from skeleton_exudyn.analysis.band import band_summary, percentiles, run_band
-from skeleton_exudyn.run.sweep import SweepError, expand, load_sweep
+from skeleton_exudyn.studies.band import band_summary, percentiles, run_band
+from skeleton_exudyn.studies.sweep_file import SweepError, expand, load_sweep
 
 SCENES = Path(__file__).resolve().parents[2] / "scenes"
 
@@ -158,7 +158,7 @@ def test_too_few_samples_for_the_unknowns_refused(tmp_path, capsys):
 def test_band_with_no_finished_descent_says_so():
     import pandas as pd
 
-    from skeleton_exudyn.analysis.band import format_band
+    from skeleton_exudyn.studies.band import format_band
 
     df = pd.DataFrame(
         {

@@ -12,17 +12,12 @@ import pandas as pd
 import pytest
 
 from skeleton_exudyn.cli.main import main
-from skeleton_exudyn.run import sweep as sweep_mod
 from skeleton_exudyn.run.scene import load_scene
-from skeleton_exudyn.run.sweep import (
-    WALL_CLOCK_COLUMNS,
-    SweepError,
-    load_sweep,
-    points,
-    run_batch,
-    run_sweep,
-    sweep_client,
-)
+from skeleton_exudyn.studies import sweep as sweep_mod
+from skeleton_exudyn.studies.sweep import run_batch, run_sweep
+from skeleton_exudyn.studies.sweep_cluster import sweep_client
+from skeleton_exudyn.studies.sweep_file import SweepError, load_sweep, points
+from skeleton_exudyn.studies.sweep_store import WALL_CLOCK_COLUMNS
 
 pytest.importorskip("exudyn")
 pytest.importorskip("distributed")
@@ -307,7 +302,8 @@ def test_track_variants_are_left_to_the_workers(tmp_path, monkeypatch):
     the names match those of the built tracks, and a knob the rules refuse is still refused
     before anything runs."""
     from skeleton_exudyn.run.scene import load_scene
-    from skeleton_exudyn.run.sweep import make_runs, prepare_tracks
+    from skeleton_exudyn.studies.sweep import prepare_tracks
+    from skeleton_exudyn.studies.sweep_file import make_runs
     from track_builder import cache
 
     monkeypatch.setenv("SKELETON_CACHE", str(tmp_path / "cache"))

@@ -11,14 +11,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from skeleton_exudyn.analysis.calibrate import (
+from skeleton_exudyn.run.scene import load_scene, scene_with_overrides
+from skeleton_exudyn.run.session import load_scene_track, run_scene
+from skeleton_exudyn.studies.calibrate import calibrate
+from skeleton_exudyn.studies.calibration_file import (
     CalibrationError,
-    calibrate,
     calibration_from_dict,
     load_calibration,
 )
-from skeleton_exudyn.run.scene import load_scene, scene_with_overrides
-from skeleton_exudyn.run.session import load_scene_track, run_scene
 
 pytest.importorskip("exudyn")
 
@@ -282,7 +282,7 @@ def test_park_city_synthetic_split_times_recovered(tmp_path):
 
 
 def test_finish_time_target_on_a_track_without_a_finish_timing_point():
-    from skeleton_exudyn.analysis.calibrate import Target
+    from skeleton_exudyn.studies.calibration_file import Target
 
     t = Target("finish time", "time", "finish", 48.0, 0.1)
     assert t.simulated({"finished": True, "sim_time": 47.5}) == 47.5
@@ -315,7 +315,7 @@ def test_interrupted_calibration_reports_no_fit(folder, truth, capsys, monkeypat
     """A stop signal inside a batch (the sweep runner returns the rows it has, marked
     interrupted): exit 130, no fitted values, the best point so far said to be one."""
     from skeleton_exudyn.cli.main import main
-    from skeleton_exudyn.run import sweep
+    from skeleton_exudyn.studies import sweep
 
     real = sweep.run_batch
     calls = []
