@@ -6,8 +6,9 @@ end of the run (the most expensive ones: a writer that rewrites the file pays fo
 log there), the mean over the run where that is affordable, the cost of an append that does
 not flush, and the time of ``close``. Bytes are those passed to ``write`` (``wchar`` of
 ``/proc/self/io``; the file size where that is missing). ``--writer`` loads another
-``runlog.py`` (e.g. an earlier version's) to compare with; it needs ``RunLogWriter(path,
-meta, flush_every, flush_seconds)`` with ``append``, ``flush`` and ``close``.
+writer module (``run/runlog/writer.py`` of another tree, or an earlier ``runlog.py``) to
+compare with; it needs ``RunLogWriter(path, meta, flush_every, flush_seconds)`` with
+``append``, ``flush`` and ``close``.
 """
 
 from __future__ import annotations
@@ -120,7 +121,7 @@ def bench_writer(
 
 
 def load_writer(path: str | None) -> type:
-    """RunLogWriter of this package, or of the ``runlog.py`` file at ``path``."""
+    """RunLogWriter of this package, or of the writer module file at ``path``."""
     if path is None:
         from skeleton_exudyn.run.runlog import RunLogWriter
 
@@ -136,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m skeleton_exudyn.run.runlog_bench")
     p.add_argument("--minutes", type=float, nargs="+", default=[1.0, 60.0])
     p.add_argument("--dt", type=float, default=0.01)
-    p.add_argument("--writer", help="another runlog.py to measure (default: this package's)")
+    p.add_argument("--writer", help="another writer module to measure (default: this package's)")
     p.add_argument(
         "--timed-minutes",
         type=float,

@@ -10,8 +10,7 @@ from pathlib import Path
 import pytest
 
 from skeleton_exudyn.cli.main import main
-from skeleton_exudyn.run import runlog
-from skeleton_exudyn.run.runlog import read_runlog
+from skeleton_exudyn.run.runlog import read_runlog, writer
 
 
 def _scene(tmp_path: Path, name: str = "short", extra: str = "") -> Path:
@@ -59,14 +58,14 @@ def test_scene_name_cannot_leave_runs(tmp_path: Path, monkeypatch) -> None:
 
 
 def test_disk_full_is_one_line_exit_2_and_no_tmp(tmp_path: Path, monkeypatch, capsys) -> None:
-    real_add = runlog._ZipAppender.add
+    real_add = writer._ZipAppender.add
 
     def add(self, name, data):
         if name.startswith("segment"):
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(out))
         return real_add(self, name, data)
 
-    monkeypatch.setattr(runlog._ZipAppender, "add", add)
+    monkeypatch.setattr(writer._ZipAppender, "add", add)
     out = tmp_path / "full.npz"
     assert main(["run", str(_scene(tmp_path)), "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err

@@ -15,7 +15,7 @@ import pytest
 from skeleton_exudyn.core.errors import RunLogError
 from skeleton_exudyn.run import runlog
 from skeleton_exudyn.run.history import history_entry, record_run
-from skeleton_exudyn.run.runlog import RunLogWriter, default_log_path, read_runlog
+from skeleton_exudyn.run.runlog import RunLogWriter, default_log_path, read_runlog, writer
 from tests.support.logs import META, row, write_log
 from track_builder.files import OutputError, OutputExistsError
 
@@ -82,7 +82,7 @@ def test_a_full_disk_mid_run_names_the_log(tmp_path: Path, monkeypatch) -> None:
     def full(self, name, data):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(runlog._ZipAppender, "add", full)
+    monkeypatch.setattr(writer._ZipAppender, "add", full)
     with pytest.raises(OSError) as info:
         w.flush()
     assert info.value.errno == errno.ENOSPC and info.value.filename == str(path)

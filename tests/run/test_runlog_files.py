@@ -21,6 +21,7 @@ from skeleton_exudyn.run.runlog import (
     default_log_path,
     read_runlog,
     safe_name,
+    writer,
 )
 from tests.support.logs import DT, META, row, write_log
 
@@ -237,7 +238,7 @@ def test_disk_full_at_close_leaves_no_tmp_and_the_rows_so_far(tmp_path: Path, mo
     def full(*args, **kwargs):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path) + ".tmp")
 
-    monkeypatch.setattr(runlog.np, "savez", full)
+    monkeypatch.setattr(writer.np, "savez", full)
     with pytest.raises(OSError) as info:
         w.close({"stop_reason": "time_limit"})
     assert info.value.errno == errno.ENOSPC
@@ -250,7 +251,7 @@ def test_disk_full_at_start_leaves_nothing(tmp_path: Path, monkeypatch) -> None:
     def full(self, name, data):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(runlog._ZipAppender, "add", full)
+    monkeypatch.setattr(writer._ZipAppender, "add", full)
     with pytest.raises(OSError):
         RunLogWriter(tmp_path / "a.npz", dict(META))
     assert list(tmp_path.iterdir()) == []
