@@ -30,7 +30,7 @@ def add_bench_parser(sub) -> None:
 def cmd_bench(args: argparse.Namespace) -> int:
     """``skeleton bench [--steps N] [--backend exudyn|reference|both] [--duration S]
     [--no-cases] [--out FILE] [--json]``."""
-    from skeleton_exudyn.analysis.bench import run_bench
+    from skeleton_exudyn.studies.bench import run_bench
     from track_builder.files import check_target, write_atomic
 
     out = getattr(args, "out", None)

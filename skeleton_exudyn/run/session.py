@@ -10,7 +10,6 @@ so a played run and a scripted run of the same inputs write the same log.
 from __future__ import annotations
 
 import math
-import platform
 import sys
 import time
 from collections.abc import Callable
@@ -27,6 +26,7 @@ from skeleton_exudyn.core.stepping import SledState, StepDiagnostics, Stepper
 from skeleton_exudyn.run.energy import EnergyLedger, energy_budget, input_power
 from skeleton_exudyn.run.runlog import RunLogWriter, default_log_path, latest_log_path
 from skeleton_exudyn.run.scene import Scene
+from skeleton_exudyn.run.versions import versions
 from skeleton_exudyn.solvers.base import check_at_rest, check_track_end
 
 
@@ -120,8 +120,9 @@ def check_start_on_track(scene: Scene, track) -> None:
         )
 
 
-def make_stepper(scene: Scene, track) -> Stepper:
-    """The stepper of ``scene.solver.backend`` for this track (both share one constructor)."""
+def make_stepper(scene: Scene, track, **options: Any) -> Stepper:
+    """The stepper of ``scene.solver.backend`` for this track (both share one constructor);
+    ``options`` go to the backend's constructor (Exudyn's ``timers``, ``floor``: the bench's)."""
     if scene.solver.backend == "exudyn":
         from skeleton_exudyn.solvers.exudyn_backend import ExudynStepper as cls
     else:
@@ -134,6 +135,7 @@ def make_stepper(scene: Scene, track) -> Stepper:
         scene.solver,
         mesh=mesh,
         finish_station=track.finish_station,
+        **options,
     )
 
 
@@ -159,9 +161,6 @@ def make_autopilot(scene: Scene, track, stepper: Stepper | None = None):
 
 def run_meta(scene: Scene, track, backend: str) -> dict[str, Any]:
     """The run log's ``meta``: everything needed to know what was run."""
-    import exudyn
-    import numba
-
     return {
         "scene": scene.raw,
         "scene_path": str(scene.path) if scene.path else None,
@@ -181,20 +180,8 @@ def run_meta(scene: Scene, track, backend: str) -> dict[str, Any]:
         "backend": backend,
         "inputs": scene.inputs.as_meta(),
         "duration": scene.duration,
-        "versions": {
-            "skeleton": _version(),
-            "exudyn": exudyn.__version__,
-            "numpy": np.__version__,
-            "numba": numba.__version__,
-            "python": platform.python_version(),
-        },
+        "versions": versions(),
     }
-
-
-def _version() -> str:
-    from skeleton_exudyn import __version__
-
-    return __version__
 
 
 def _speed(vel: np.ndarray) -> float:

@@ -51,7 +51,6 @@ import itertools
 import json
 import math
 import os
-import platform
 import signal
 import sys
 import tempfile
@@ -1070,33 +1069,10 @@ def read_sweep_meta(path: Path) -> dict[str, Any]:
 
 def versions() -> dict[str, str]:
     """Software versions recorded beside a sweep's results."""
-    import dask
-    import distributed
-    import numba
-    import pandas
-    import pyarrow
-    import scipy
+    from skeleton_exudyn.run.versions import versions as collect
 
-    from skeleton_exudyn import __version__
-
-    out = {
-        "skeleton": __version__,
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "scipy": scipy.__version__,
-        "numba": numba.__version__,
-        "dask": dask.__version__,
-        "distributed": distributed.__version__,
-        "pandas": pandas.__version__,
-        "pyarrow": pyarrow.__version__,
-    }
-    try:
-        import exudyn
-
-        out["exudyn"] = exudyn.__version__
-    except ImportError:  # pragma: no cover
-        pass
-    return out
+    packages = ("skeleton", "python", "numpy", "scipy", "numba", "dask", "distributed")
+    return collect(packages + ("pandas", "pyarrow", "exudyn"))
 
 
 def _accept(row: dict, rows: dict[str, dict], store: _Store | None, bar: _Progress) -> int:

@@ -419,6 +419,48 @@ class ExudynStepper(SledStepperBase):
             self.timers.steps += 1
         return out
 
+    # -- benchmark hooks (``skeleton bench``) ------------------------------------
+    def force_kernel_us(self, reps: int = 2000) -> float:
+        """Microseconds of one kinematics + force evaluation inside the compiled force
+        function at the current state: the call's own overhead, measured on cache hits,
+        taken off. Counts as ``2 reps`` model evaluations (read the counters before)."""
+        sd = self.mbs.systemData
+        q, qd = tuple(sd.GetODE2Coordinates()), tuple(sd.GetODE2Coordinates_t())
+        args, model = self.model.kernel_arguments, self.model
+        exudyn_force_nb(*args, q, qd)
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            exudyn_force_nb(*args, q, qd)
+        hit = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            model.invalidate()
+            exudyn_force_nb(*args, q, qd)
+        miss = time.perf_counter() - t0
+        return 1e6 * max(miss - hit, 0.0) / reps
+
+    def solve_dynamic(self, steps: int, inputs) -> tuple[int, float]:
+        """``steps`` steps from the reset state in one ``exu.SolveDynamic`` (no per-step
+        record), the inputs ``inputs(t) -> (M_alpha, M_HS)`` read in a pre-step function:
+        what stepping from Python costs on top of one solve. (pre-step calls, wall s)."""
+        calls = 0
+
+        def pre_step(mbs, t):
+            nonlocal calls
+            self.model.set_inputs(*inputs(t), self._lam if self.bilateral else None)
+            calls += 1
+            return True
+
+        self.mbs.SetPreStepUserFunction(pre_step)
+        ti = self.settings.timeIntegration
+        ti.numberOfSteps = steps
+        ti.endTime = steps * self.dt
+        t0 = time.perf_counter()
+        self.exu.SolveDynamic(
+            self.mbs, self.settings, solverType=self.exu.DynamicSolverType.GeneralizedAlpha
+        )
+        return calls, time.perf_counter() - t0
+
     def _solve(self) -> bool:
         try:
             return self.solver_obj.SolveSteps(self.mbs, self.settings) is not False

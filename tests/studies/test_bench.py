@@ -8,7 +8,7 @@ pytest.importorskip("exudyn")
 
 
 def test_bench_reports_every_case_and_the_steering_authority():
-    from skeleton_exudyn.analysis.bench import STEER_SPEEDS, run_bench
+    from skeleton_exudyn.studies.bench import STEER_SPEEDS, run_bench
 
     res = run_bench(steps=10, backend="exudyn", quiet=True, descent=False)
     for name in ("straight", "curve", "park_city_start"):

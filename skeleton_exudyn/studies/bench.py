@@ -14,7 +14,8 @@ cache) from its start to the first step of the descent.
 Further cases (``cases``): a straight (straight_incline), a curve (banked_curve, started in
 its arc at the equilibrium wall height for 25 m/s) and the Park City start (35 m, 40 km/h),
 each with the compliant and the bilateral runner contact and its floor. A shipped track
-that is missing is replaced by a synthetic straight channel, and the output says so.
+that is missing is replaced by the synthetic standard straight (``track_builder.synthetic``,
+10 % down), and the output says so.
 
 Steering authority: on the straight at 20 and 35 m/s, started 0.35 m right of the centre,
 1 s of full positive input (M_alpha alone, M_HS alone, both) with the descent scenes' sled
@@ -24,81 +25,99 @@ m, and whether a body point touched the side wall.
 
 ``machine``: CPU model, cores, load average before and after, package versions: timings
 from a loaded machine are noisy (take the minimum of repeated runs).
+
+Every stepper is built by :func:`skeleton_exudyn.run.session.make_stepper` from a scene of
+the case (the Exudyn options ``timers`` and ``floor`` passed through); the Exudyn-only
+measures (one ``SolveDynamic``, the force kernel's cost) are the stepper's own benchmark
+hooks.
 """
 
 from __future__ import annotations
 
 import os
+import platform
+import subprocess
 import sys
+import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from skeleton_exudyn.core.errors import PhysicsError
 from skeleton_exudyn.core.params import G, SledParams
-from skeleton_exudyn.run.scene import SolverSpec, StartSpec
+from skeleton_exudyn.run.runlog import RunLogWriter
+from skeleton_exudyn.run.scene import Scene, SolverSpec, StartSpec, load_scene
+from skeleton_exudyn.run.session import (
+    RunSession,
+    load_scene_track,
+    load_track,
+    make_input,
+    make_stepper,
+    run_meta,
+)
+from skeleton_exudyn.run.versions import versions
+from track_builder.surface import Surface
+from track_builder.synthetic import standard_grid, straight_path
 
 CURVE_SPEED = 25.0
 CURVE_STATION = 150.0  # m, inside the banked_curve arc
 
 
+@dataclass(frozen=True)
+class SurfaceOnly:
+    """A track that is a surface alone (no mesh, no finish): the synthetic straight."""
+
+    surface: Surface
+    mesh: None = None
+    finish_station: float | None = None
+
+
 @dataclass
 class Case:
-    """One bench case: a surface, a start and a note on where the surface came from."""
+    """One bench case: a track (or a surface alone), a start and where the track came from."""
 
     name: str
-    surface: object
+    track: Any
     start: StartSpec
     note: str = ""
 
+    @property
+    def surface(self) -> Surface:
+        return self.track.surface
 
-def _synthetic_straight():
-    """A 10 % straight channel (floor, fillets, walls) when no shipped track can be built."""
-    from track_builder.grid import SectionGrid
-    from track_builder.surface import Surface
 
-    th = np.arctan(0.1)
-    s = np.arange(0.0, 800.0, 0.5)
-    w = np.linspace(-1.4, 1.4, 80)
-    aw = np.abs(w)
-    up = np.where(aw > 0.7, (aw - 0.7) ** 2 * 2.0, 0.0)
-    t = np.array([np.cos(th), 0.0, -np.sin(th)])
-    n0 = np.array([np.sin(th), 0.0, np.cos(th)])
-    pts = s[:, None, None] * t + w[None, :, None] * np.array([0, 1.0, 0]) + up[None, :, None] * n0
-    grid = SectionGrid(
-        s=s, w=w, points=pts, u=np.tile(w, (len(s), 1)), segment=np.zeros(len(s), dtype=np.int64)
-    )
-    return Surface(grid)
+def _synthetic_straight() -> SurfaceOnly:
+    """The standard straight section, 800 m at 10 % down, when no shipped track is built."""
+    return SurfaceOnly(Surface(standard_grid(1601, 0.5, straight_path(np.arctan(0.1)))))
 
 
 def _cases() -> list[Case]:
-
-    from skeleton_exudyn.run.session import load_track
-
     out: list[Case] = []
     specs = [
         ("straight", "straight_incline", StartSpec()),
         ("curve", "banked_curve", None),
         ("park_city_start", "park_city", StartSpec()),
     ]
-    for label, track, start in specs:
+    for label, name, start in specs:
         try:
-            surface = load_track(track, progress=True).surface
-            note = f"track {track}"
+            track = load_track(name, progress=True)
+            note = f"track {name}"
         except Exception as exc:  # noqa: BLE001 - any failure to build: fall back, say so
-            surface = _synthetic_straight()
-            note = f"track {track} not available ({type(exc).__name__}): synthetic straight"
+            track = _synthetic_straight()
+            note = f"track {name} not available ({type(exc).__name__}): synthetic straight"
             start = start or StartSpec()
         if start is None:
             bank = np.arctan(CURVE_SPEED**2 / (G * 25.0))
             start = StartSpec(
                 station=CURVE_STATION,
                 speed=CURVE_SPEED,
-                lateral=surface.lateral_at_bank(CURVE_STATION, bank),
+                lateral=track.surface.lateral_at_bank(CURVE_STATION, bank),
             )
-        out.append(Case(label, surface, start, note))
+        out.append(Case(label, track, start, note))
     return out
 
 
@@ -108,13 +127,25 @@ def _params(contact: str) -> SledParams:
     return SledParams() if contact == "compliant" else SledParams(toe_per_alpha=0.0)
 
 
-def _stepper(backend: str, case: Case, contact: str, solver: SolverSpec | None = None):
-    solver = solver or SolverSpec(contact=contact)
-    if backend == "exudyn":
-        from skeleton_exudyn.solvers.exudyn_backend import ExudynStepper as cls
-    else:
-        from skeleton_exudyn.solvers.reference import ReferenceStepper as cls
-    return cls(case.surface, _params(contact), case.start, solver)
+def _stepper(
+    backend: str,
+    case: Case,
+    contact: str,
+    solver: SolverSpec | None = None,
+    params: SledParams | None = None,
+    start: StartSpec | None = None,
+    **options: Any,
+):
+    """The case's stepper through the one :func:`make_stepper` (``options``: Exudyn's)."""
+    solver = replace(solver or SolverSpec(contact=contact), backend=backend)
+    scene = Scene(
+        track=case.name,
+        name=f"bench {case.name}",
+        params=params or _params(contact),
+        start=start or case.start,
+        solver=solver,
+    )
+    return make_stepper(scene, case.track, **options)
 
 
 def _measure(stepper, steps: int, progress=None) -> dict:
@@ -161,10 +192,6 @@ DESCENT_SLED = SledParams(a=0.35, toe_from_input=1.0, bumper_stiffness=2.8e5, ru
 
 def _steering(case: Case, speed: float, params: SledParams = DESCENT_SLED) -> dict:
     """Yaw rate (rad/s) and lateral displacement (m) after 1 s of full input (see above)."""
-    from dataclasses import replace
-
-    from skeleton_exudyn.solvers.exudyn_backend import ExudynStepper
-
     start = replace(case.start, speed=speed, lateral=STEER_LATERAL)
     inputs = {
         "none": (0.0, 0.0),
@@ -174,7 +201,7 @@ def _steering(case: Case, speed: float, params: SledParams = DESCENT_SLED) -> di
     }
     end = {}
     for name, (ma, mh) in inputs.items():
-        st = ExudynStepper(case.surface, params, start, SolverSpec(contact="compliant"))
+        st = _stepper("exudyn", case, "compliant", params=params, start=start)
         state, diag = st.reset()
         rates, wall = [], 0.0
         for _ in range(round(1.0 / st.dt)):
@@ -195,14 +222,12 @@ def _steering(case: Case, speed: float, params: SledParams = DESCENT_SLED) -> di
 
 def _floor(case: Case, contact: str, steps: int) -> dict:
     """The same Exudyn system with constant user functions: Exudyn's own cost per step."""
-    return _floor_of(case.surface, _params(contact), case.start, SolverSpec(contact=contact), steps)
+    return _floor_of(_stepper("exudyn", case, contact, floor=True, timers=True), steps)
 
 
-def _floor_of(surface, params: SledParams, start, solver, steps: int) -> dict:
-    """Exudyn's floor (``ExudynStepper(floor=True)``): solver us per step, CPU us per step."""
-    from skeleton_exudyn.solvers.exudyn_backend import ExudynStepper
-
-    st = ExudynStepper(surface, params, start, solver, floor=True, timers=True)
+def _floor_of(st, steps: int) -> dict:
+    """Exudyn's floor (a stepper built with ``floor=True, timers=True``): solver us per
+    step, CPU us per step."""
     st.reset()
     c0 = time.process_time()
     for _ in range(steps):
@@ -222,26 +247,11 @@ def _solve_dynamic(case: Case, contact: str, steps: int) -> dict:
     """The alternative to one SolveSteps per step: one SolveDynamic over all steps with the
     inputs read in a pre-step function (no per-step diagnostics; what stepping from Python
     costs on top is the difference to the stepper's solver time)."""
-    import exudyn as exu
-
     st = _stepper("exudyn", case, contact)
     st.reset()
-    calls = [0]
-
-    def pre_step(mbs, t):
-        st.model.set_inputs(0.0, 0.0, None)  # where a live input would be read
-        calls[0] += 1
-        return True
-
-    st.mbs.SetPreStepUserFunction(pre_step)
-    ti = st.settings.timeIntegration
-    ti.numberOfSteps = steps
-    ti.endTime = steps * st.dt
-    t0 = time.perf_counter()
-    exu.SolveDynamic(st.mbs, st.settings, solverType=exu.DynamicSolverType.GeneralizedAlpha)
-    wall = time.perf_counter() - t0
+    calls, wall = st.solve_dynamic(steps, lambda t: (0.0, 0.0))  # where live input is read
     return {
-        "steps": calls[0],
+        "steps": calls,
         "solver_us_per_step": 1e6 * wall / steps,
         "realtime_factor": steps * st.dt / wall,
     }
@@ -279,9 +289,8 @@ def _friction_lambda(case: Case, steps: int) -> dict:
     """Bilateral friction with last step's multipliers vs the current Newton iterate."""
     out = {}
     for mode in ("last_step", "iterate"):
-        st = _stepper(
-            "exudyn", case, "bilateral", SolverSpec(contact="bilateral", friction_lambda=mode)
-        )
+        solver = SolverSpec(contact="bilateral", friction_lambda=mode)
+        st = _stepper("exudyn", case, "bilateral", solver)
         st.reset()
         iters, lam = [], []
         s = None
@@ -314,12 +323,7 @@ DESCENT_SCENE = Path(__file__).resolve().parents[2] / "scenes" / "park_city_auto
 
 
 def _machine() -> dict:
-    """CPU model, cores, platform, load average and package versions."""
-    import platform
-
-    import exudyn
-    import numba
-
+    """CPU model, cores, platform, package versions and load average."""
     cpu = platform.processor() or platform.machine()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -332,65 +336,19 @@ def _machine() -> dict:
         "cpu": cpu,
         "cores": os.cpu_count(),
         "platform": platform.platform(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "numba": numba.__version__,
-        "exudyn": exudyn.__version__,
+        **versions(("python", "numpy", "numba", "exudyn", "skeleton")),
         "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
     }
 
 
-def _kernel_cost(model, q: np.ndarray, qd: np.ndarray, reps: int = 2000) -> float:
-    """Microseconds of one kinematics + force evaluation inside the kernel (the call's own
-    overhead, measured on cache hits, taken off)."""
-    from skeleton_exudyn.model.kernels import exudyn_force_nb
-
-    args = model.kernel_arguments
-    ref = np.zeros(8)
-    model.set_reference(ref)
-    tq, tqd = tuple(q), tuple(qd)
-    exudyn_force_nb(*args, tq, tqd)
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        exudyn_force_nb(*args, tq, tqd)
-    hit = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        model.invalidate()
-        exudyn_force_nb(*args, tq, tqd)
-    miss = time.perf_counter() - t0
-    return 1e6 * max(miss - hit, 0.0) / reps
-
-
 def _descent(backend: str, contact: str, duration: float | None, folder: str) -> dict:
     """The descent scene run as ``skeleton run`` runs it (RunSession, log written), timed."""
-    from skeleton_exudyn.run.runlog import RunLogWriter
-    from skeleton_exudyn.run.scene import load_scene
-    from skeleton_exudyn.run.session import (
-        RunSession,
-        load_scene_track,
-        make_input,
-        make_stepper,
-        run_meta,
-    )
-
     scene = load_scene(DESCENT_SCENE).with_overrides(
         backend=backend, contact=contact, duration=duration
     )
     track = load_scene_track(scene, progress=False)
-    if backend == "exudyn":
-        from skeleton_exudyn.solvers.exudyn_backend import ExudynStepper
-
-        stepper = ExudynStepper(
-            track.surface,
-            scene.params,
-            scene.start,
-            scene.solver,
-            finish_station=track.finish_station,
-            timers=True,
-        )
-    else:
-        stepper = make_stepper(scene, track)
+    # the Exudyn stepper's breakdown of a step's time (StepTimers)
+    stepper = make_stepper(scene, track, **({"timers": True} if backend == "exudyn" else {}))
     source = make_input(scene, track, stepper)
     writer = RunLogWriter(
         Path(folder) / f"{backend}_{contact}.npz", run_meta(scene, track, backend), force=True
@@ -431,9 +389,8 @@ def _descent(backend: str, contact: str, duration: float | None, folder: str) ->
     tm = getattr(stepper, "timers", None)
     if tm is not None and tm.steps:
         m = stepper.model
-        q, qd = stepper.coordinates()
-        evals = m.kin_evaluations / tm.steps
-        kernel = _kernel_cost(m, q, qd)
+        evals = m.kin_evaluations / tm.steps  # before the kernel's own timing adds to it
+        kernel = stepper.force_kernel_us()
         out["breakdown_us"].update(
             {
                 "user_functions": 1e6 * tm.user_functions / tm.steps,
@@ -451,12 +408,9 @@ def _descent(backend: str, contact: str, duration: float | None, folder: str) ->
 
 def _descent_floor(contact: str, steps: int) -> dict:
     """Exudyn's floor at the descent's start (same sled and solver settings)."""
-    from skeleton_exudyn.run.scene import load_scene
-    from skeleton_exudyn.run.session import load_scene_track
-
-    scene = load_scene(DESCENT_SCENE).with_overrides(contact=contact)
+    scene = load_scene(DESCENT_SCENE).with_overrides(backend="exudyn", contact=contact)
     track = load_scene_track(scene, progress=False)
-    return _floor_of(track.surface, scene.params, scene.start, scene.solver, steps)
+    return _floor_of(make_stepper(scene, track, floor=True, timers=True), steps)
 
 
 STARTUP_CODE = """
@@ -475,8 +429,6 @@ st.step(*src(state.t, state, diag))
 def _startup(repeats: int = 2) -> dict:
     """Seconds from a new process's start to its first step of the descent (warm caches:
     the first run fills numba's and the track's cache, the minimum of the others counts)."""
-    import subprocess
-
     walls = []
     for _ in range(repeats + 1):
         t0 = time.perf_counter()
@@ -493,8 +445,6 @@ def run_descent_bench(
     backends: list[str], duration: float | None = None, floor_steps: int = 300
 ) -> dict:
     """The headline numbers (module docstring): descent, floor, ratio, start-up."""
-    import tempfile
-
     out: dict = {"scene": str(DESCENT_SCENE), "runs": {}, "floor": {}}
     with tempfile.TemporaryDirectory() as folder:
         for be in backends:
@@ -520,8 +470,6 @@ def run_bench(
 ) -> dict:
     """All bench numbers as one dict (see the module docstring). duration : s of the
     descent (None: the whole descent); steps : steps per further case."""
-    from tqdm import tqdm
-
     backends = ["exudyn", "reference"] if backend == "both" else [backend]
     result: dict = {"machine": _machine(), "dt": SolverSpec().dt, "steps": steps}
     if descent:
