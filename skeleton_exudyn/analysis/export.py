@@ -127,7 +127,7 @@ def _commit(jobs: list[tuple[Path, Callable[[IO[bytes]], None]]], force: bool) -
 Table = tuple[list[str], list[str], list[np.ndarray]]
 
 
-def _csv_job(table: Table) -> Callable[[Path], None]:
+def _csv_job(table: Table) -> Callable[[IO[bytes]], None]:
     names, _, cols = table
     # shortest round-trip text of each float; integers and flags as integers
     text = [
@@ -148,13 +148,6 @@ def _csv_job(table: Table) -> Callable[[Path], None]:
     return write
 
 
-def write_csv(log: RunLog, path: str | Path, *, force: bool = False) -> dict[str, Any]:
-    """One row per step, a header of named columns with units; floats at full precision."""
-    table = step_table(log)
-    _commit([(Path(path), _csv_job(table))], force)
-    return {"csv": str(path), "rows": len(log), "columns": len(table[0])}
-
-
 class MissingDependency(SkeletonError, ImportError):
     """An optional library that the requested output needs is not installed."""
 
@@ -165,8 +158,8 @@ def _pyarrow():
         import pyarrow.parquet
     except ImportError as e:
         raise MissingDependency(
-            "Parquet export needs pyarrow, which is not installed: "
-            "pip install pyarrow (or pip install -e .[parquet])"
+            "Parquet export needs pyarrow, a dependency of skeleton that is not installed "
+            "in this environment: pip install pyarrow"
         ) from e
     return pyarrow
 
@@ -183,13 +176,6 @@ def _parquet_job(table: Table, meta: dict[str, Any]) -> Callable[[IO[bytes]], No
         schema=pa.schema(fields, metadata={"meta": json.dumps(meta, default=str)}),
     )
     return lambda fh: pa.parquet.write_table(pq, fh)
-
-
-def write_parquet(log: RunLog, path: str | Path, *, force: bool = False) -> dict[str, Any]:
-    """The same table as Parquet; each field's unit is also in its field metadata."""
-    table = step_table(log)
-    _commit([(Path(path), _parquet_job(table, log.meta))], force)
-    return {"parquet": str(path), "rows": len(log), "columns": len(table[0])}
 
 
 def path_scene(log: RunLog, track: Any = None):
@@ -210,14 +196,6 @@ def path_scene(log: RunLog, track: Any = None):
 
 def _glb_job(log: RunLog, track: Any) -> Callable[[IO[bytes]], None]:
     return lambda fh: fh.write(path_scene(log, track).export(file_type="glb"))
-
-
-def write_glb(
-    log: RunLog, path: str | Path, track: Any = None, *, force: bool = False
-) -> dict[str, Any]:
-    """Write :func:`path_scene` as a binary glTF."""
-    _commit([(Path(path), _glb_job(log, track))], force)
-    return {"glb": str(path), "track_mesh": track is not None, "path_points": len(log)}
 
 
 def export(
