@@ -200,14 +200,13 @@ def write_plots(
     import matplotlib
 
     matplotlib.use("Agg")
-    from skeleton_exudyn.analysis.report import (
+    from skeleton_exudyn.analysis.report.figures import (
         Figure,
         draw_path_xy,
         draw_speed_station,
-        load_run,
         render_figure,
-        track_info,
     )
+    from skeleton_exudyn.analysis.report.summary import load_run, track_info
 
     runs = [load_run(log_a, labels[0]), load_run(log_b, labels[1])]
     info = track_info(runs[0].log, track=track, load=track is None)
