@@ -1,7 +1,8 @@
 """The analysis layer: everything computed from run logs, never re-simulating.
 
-Telemetry quantities (``telemetry``), the chapter-5 report and its figures (``report``),
-run-versus-run and backend comparisons (``compare``), exports (``export``), the backend
-benchmark (``bench``), coaching and section practice (``coaching``, ``practice``), sweep
-reports, uncertainty bands and calibration.
+Telemetry quantities (``telemetry``), the chapter-5 report and its figures (``report``:
+summary, figures, build), run-versus-run comparisons (``compare``), exports (``export``),
+coaching and section practice (``coaching``, ``practice``), sweep reports, uncertainty bands
+and calibration. What runs the simulations these read (the backend benchmark, a scene on
+both backends, the reference run of section practice) is in ``studies``.
 """

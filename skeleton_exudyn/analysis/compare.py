@@ -1,18 +1,19 @@
-"""Comparison runs: one scene on both backends (Exudyn vs reference solver), or two run logs.
+"""Comparisons of two run logs: one scene's on both backends, or any two runs.
 
-Both ways go through :func:`compare_logs`: the two logs are put on common instants (the
-coarser log's times inside the overlap, the other log linearly interpolated) and on common
-stations for the speed, and the differences (B - A) of position, speed, yaw/pitch/roll and
-the normal-force sum are reported as max and RMS over the overlap and at its end, with the
-split-time differences, the per-step cost, realtime factor and Newton iterations of each.
-``write_plots`` draws the overlays (path from above, speed over station, normal-force sum
-over time, differences over time) as PNG files.
+The logs of a scene on both backends are run by :mod:`skeleton_exudyn.studies.backends`;
+here they are only read. Both ways go through :func:`compare_logs`: the two logs are put on
+common instants (the coarser log's times inside the overlap, the other log linearly
+interpolated) and on common stations for the speed, and the differences (B - A) of position,
+speed, yaw/pitch/roll and the normal-force sum are reported as max and RMS over the overlap
+and at its end, with the split-time differences, the per-step cost, realtime factor and
+Newton iterations of each. ``write_plots`` draws the overlays (path from above, speed over
+station, normal-force sum over time, differences over time) as PNG files.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,7 +23,8 @@ from skeleton_exudyn.run.results import at_stations, crossings
 from skeleton_exudyn.run.runlog import RunLog, read_runlog
 from track_builder.files import check_folder_target
 
-BACKENDS = ("exudyn", "reference")
+if TYPE_CHECKING:
+    from skeleton_exudyn.studies.backends import BackendRuns
 
 
 # --- numbers -------------------------------------------------------------------------------
@@ -229,37 +231,13 @@ def write_plots(
 # --- commands ------------------------------------------------------------------------------
 
 
-def compare_scene(
-    scene_path: str | Path,
-    out: str | Path | None = None,
-    *,
-    duration: float | None = None,
-    dt: float | None = None,
-    progress: bool = True,
-    force: bool = False,
-) -> dict[str, Any]:
-    """Run a scene on both backends with the same inputs, write both logs and the plots into
-    ``out`` (default ``compare/<scene name>``) and return the comparison. A non-empty ``out``
-    is refused unless ``force`` (:func:`track_builder.files.check_folder_target`)."""
-    from skeleton_exudyn.run.scene import load_scene
-    from skeleton_exudyn.run.session import load_scene_track, run_scene
-
-    base = load_scene(scene_path)
-    out = Path(out or Path("compare") / base.name)
-    check_folder_target(out, force=force, what="comparison")
-    out.mkdir(parents=True, exist_ok=True)
-    track = None
-    logs = []
-    for backend in BACKENDS:
-        scene = base.with_overrides(backend=backend, duration=duration, dt=dt)
-        if track is None:
-            track = load_scene_track(scene, progress=progress)
-        path = out / f"{base.name}_{backend}.npz"
-        result = run_scene(scene, out=path, progress=progress, track=track, force=force)
-        logs.append(Path(result["log"]))
-    comparison = compare_logs(read_runlog(logs[0]), read_runlog(logs[1]), BACKENDS)
-    comparison["plots"] = write_plots(logs[0], logs[1], out, BACKENDS, track=track)
-    comparison["scene"] = base.name
+def compare_backends(runs: BackendRuns) -> dict[str, Any]:
+    """The comparison of one scene's logs on both backends (the first backend is A), with
+    the plots written beside the logs (run by :func:`studies.backends.run_backends`)."""
+    a, b = runs.logs
+    comparison = compare_logs(read_runlog(a), read_runlog(b), runs.backends)
+    comparison["plots"] = write_plots(a, b, runs.out, runs.backends, track=runs.track)
+    comparison["scene"] = runs.scene
     return comparison
 
 

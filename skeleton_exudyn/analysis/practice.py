@@ -4,17 +4,15 @@ A ghost is a run log read back (never re-simulated) and checked to be of the sam
 scene version (:func:`skeleton_exudyn.analysis.coaching.ghost_mismatch`); ``best`` is the
 fastest finished run of the scene in the local history. Section practice starts at a timing
 point with the state a logged run had there: the ghost's, the run given with ``--from-log``,
-or else an autopilot run of the scene, computed once and kept in the cache folder.
+or else the log the caller's ``reference`` gives (``skeleton run`` and play: the scene's
+autopilot run, :func:`skeleton_exudyn.studies.reference_run.reference_log`).
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
-import os
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -35,7 +33,6 @@ from skeleton_exudyn.core.stepping import SledState
 from skeleton_exudyn.run.history import best_run, history_path
 from skeleton_exudyn.run.results import at_stations
 from skeleton_exudyn.run.runlog import RunLog, read_runlog
-from track_builder.files import temp_name
 
 BEST = "best"
 
@@ -63,47 +60,6 @@ def load_ghost(spec: str, meta: Mapping[str, Any], track: Any = None) -> RunLog:
     if why:
         raise SkeletonError(f"{spec}: ghost refused, it is of another track or scene ({why})")
     return log
-
-
-def _reference_key(scene: Any, track: Any) -> str:
-    from skeleton_exudyn import __version__
-
-    raw = {k: v for k, v in (scene.raw or {}).items() if k not in ("inputs", "output")}
-    doc = json.dumps(
-        [raw, track.spec_hash, scene.solver.backend, scene.solver.dt, __version__],
-        sort_keys=True,
-        default=str,
-    )
-    return hashlib.sha256(doc.encode()).hexdigest()[:20]
-
-
-def reference_log(scene: Any, track: Any, *, progress: bool = False) -> RunLog:
-    """An autopilot run of ``scene`` to its end (the start states of section practice when
-    no ghost is given), run once and cached under ``$SKELETON_CACHE/practice/``."""
-    from skeleton_exudyn.run.session import run_scene
-    from track_builder.cache import cache_root
-
-    folder = cache_root().parent / "practice"
-    path = folder / f"{scene.name}_{_reference_key(scene, track)}.npz"
-    if path.is_file():
-        try:
-            return read_runlog(path)
-        except SkeletonError:
-            pass  # a damaged cache entry is rebuilt
-    folder.mkdir(parents=True, exist_ok=True)
-    if progress:
-        print(
-            f"section practice: one autopilot run of {scene.name} for the start states",
-            file=sys.stderr,
-        )
-    auto = replace(scene, inputs=replace(scene.inputs, mode="autopilot"))
-    tmp = temp_name(path, "part.npz")  # a fresh name the writer claims exclusively
-    try:
-        run_scene(auto, out=tmp, progress=progress, track=track)
-        os.replace(tmp, path)  # the program's own cache entry
-    finally:
-        tmp.unlink(missing_ok=True)
-    return read_runlog(path)
 
 
 @dataclass(frozen=True)
@@ -284,9 +240,12 @@ def coaching_setup(
     point_from: str | None = None,
     point_to: str | None = None,
     from_log: str | None = None,
-    progress: bool = False,
+    reference: Callable[[], RunLog] | None = None,
 ) -> CoachingSetup:
-    """Read the ghost, plan the section and build the result hook (see :class:`Coach`)."""
+    """Read the ghost, plan the section and build the result hook (see :class:`Coach`).
+
+    reference : the log of the section's start state when neither a ghost nor ``from_log``
+    gives one (None: such a section is refused)."""
     from skeleton_exudyn.run.session import run_meta
 
     if point_from is None and (point_to is not None or from_log is not None):
@@ -309,7 +268,15 @@ def coaching_setup(
                     f"{ghost}: a recording has no sled state to start a section from "
                     "(give --from-log RUN.npz)"
                 )
-            source = ghost_log or reference_log(scene, track, progress=progress)
+            if ghost_log is not None:
+                source = ghost_log
+            elif reference is not None:
+                source = reference()
+            else:
+                raise SkeletonError(
+                    f"--from {point_from}: no run to take the start state from "
+                    "(give --ghost or --from-log RUN.npz)"
+                )
         scene, section = plan_section(scene, timing, point_from, point_to, source)
     coach = Coach(
         None if ghost_log is None else ghost_log.arrays,

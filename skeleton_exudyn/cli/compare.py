@@ -24,7 +24,8 @@ def add_compare_parser(sub) -> None:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """``skeleton compare SCENE | RUN_A.npz RUN_B.npz [--out DIR] [--duration] [--dt] [--json]``."""
-    from skeleton_exudyn.analysis.compare import compare_files, compare_scene
+    from skeleton_exudyn.analysis.compare import compare_backends, compare_files
+    from skeleton_exudyn.studies.backends import run_backends
 
     inputs = list(args.inputs)
     if len(inputs) == 2 and all(str(p).endswith(".npz") for p in inputs):
@@ -32,7 +33,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             raise ValueError("--duration and --dt apply to a scene, not to two run logs")
         result = compare_files(inputs[0], inputs[1], args.out, force=getattr(args, "force", False))
     elif len(inputs) == 1 and not str(inputs[0]).endswith(".npz"):
-        result = compare_scene(
+        runs = run_backends(
             inputs[0],
             args.out,
             duration=args.duration,
@@ -40,6 +41,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             progress=not quiet(args),
             force=getattr(args, "force", False),
         )
+        result = compare_backends(runs)
     else:
         raise ValueError(
             "compare takes one scene file (SCENE.toml) or two run logs "

@@ -77,6 +77,7 @@ def add_coaching_options(p) -> None:
 def coaching_from_args(args: argparse.Namespace, scene: Any, track: Any, progress: bool):
     """The CoachingSetup of the --ghost, --from, --to and --from-log options."""
     from skeleton_exudyn.analysis.practice import coaching_setup
+    from skeleton_exudyn.studies.reference_run import reference_log
 
     return coaching_setup(
         scene,
@@ -85,7 +86,7 @@ def coaching_from_args(args: argparse.Namespace, scene: Any, track: Any, progres
         point_from=args.point_from,
         point_to=args.point_to,
         from_log=args.from_log,
-        progress=progress,
+        reference=lambda: reference_log(scene, track, progress=progress),
     )
 
 

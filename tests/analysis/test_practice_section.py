@@ -11,9 +11,11 @@ import pytest
 from skeleton_exudyn.analysis.coaching import state_at_station
 from skeleton_exudyn.analysis.practice import coaching_setup
 from skeleton_exudyn.cli.main import main
+from skeleton_exudyn.core.errors import SkeletonError
 from skeleton_exudyn.run.runlog import read_runlog
 from skeleton_exudyn.run.scene import load_scene
 from skeleton_exudyn.run.session import load_scene_track, make_stepper, run_scene
+from skeleton_exudyn.studies.reference_run import reference_log
 from tests.support.practice import timed_banked_curve
 
 
@@ -101,12 +103,19 @@ def test_without_a_ghost_the_start_state_comes_from_a_cached_autopilot_run(
 ):
     folder, scene, track, _ = timed
     monkeypatch.setenv("SKELETON_CACHE", str(tmp_path / "cache"))
-    setup = coaching_setup(scene, track, point_from="T1", point_to="T2")
+    reference = lambda: reference_log(scene, track)  # noqa: E731 - what skeleton run passes
+    setup = coaching_setup(scene, track, point_from="T1", point_to="T2", reference=reference)
     (cached,) = (tmp_path / "cache" / "practice").glob("*.npz")
     assert setup.section.source == str(cached)
     assert read_runlog(cached).meta["inputs"]["mode"] == "autopilot"
     stamp = cached.stat().st_mtime_ns
-    again = coaching_setup(scene, track, point_from="T1")
+    again = coaching_setup(scene, track, point_from="T1", reference=reference)
     assert again.section.source == str(cached) and cached.stat().st_mtime_ns == stamp
     assert again.section.s_to is None  # without --to the section runs to the end
     np.testing.assert_array_equal(setup.scene.start.state.pos, again.scene.start.state.pos)
+
+
+def test_a_section_without_ghost_log_or_reference_run_is_refused(timed):
+    _, scene, track, _ = timed
+    with pytest.raises(SkeletonError, match="no run to take the start state from"):
+        coaching_setup(scene, track, point_from="T1")
