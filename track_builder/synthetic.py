@@ -2,8 +2,10 @@
 
 The standard straight section (1.25 m floor, 0.125 m fillets, 0.475 m walls) sampled by arc
 length, its exact profile and distance function, and paths to sweep it along (straight,
-banked arc, a wavy descent). No track spec is involved: a grid comes straight from the
-formulas, so a test can compare the surface queries with the exact answer.
+banked straight, banked arc, a wavy descent). No track spec is involved: a grid comes
+straight from the formulas, so a test can compare the surface queries with the exact answer.
+The profile takes other dimensions too (a wider floor, higher walls): every synthetic channel
+of the tests is this one section shape (flat floor, quarter-circle fillets, vertical walls).
 """
 
 from __future__ import annotations
@@ -39,20 +41,26 @@ def standard_section(
     return w, standard_profile_yz(w)
 
 
-def standard_profile_yz(w: np.ndarray) -> np.ndarray:
-    """Exact point (y, z) (n, 2), m, of the standard section at arc length w (n,), m, + left."""
+def standard_profile_yz(
+    w: np.ndarray,
+    floor_half: float = FLOOR_HALF,
+    fillet_r: float = FILLET_R,
+) -> np.ndarray:
+    """Exact point (y, z) (n, 2), m, of the standard section at arc length w (n,), m, + left;
+    ``floor_half`` and ``fillet_r`` (m) give another floor width or fillet (the wall, straight
+    up from the fillet, is as high as ``w`` reaches)."""
     w = np.asarray(w, dtype=np.float64)
     a = np.abs(w)
-    arc = 0.5 * np.pi * FILLET_R
-    y = np.where(a <= FLOOR_HALF, a, 0.0)
+    arc = 0.5 * np.pi * fillet_r
+    y = np.where(a <= floor_half, a, 0.0)
     z = np.zeros_like(a)
-    on_fillet = (a > FLOOR_HALF) & (a <= FLOOR_HALF + arc)
-    phi = (a - FLOOR_HALF) / FILLET_R
-    y = np.where(on_fillet, FLOOR_HALF + FILLET_R * np.sin(phi), y)
-    z = np.where(on_fillet, FILLET_R * (1.0 - np.cos(phi)), z)
-    on_wall = a > FLOOR_HALF + arc
-    y = np.where(on_wall, FLOOR_HALF + FILLET_R, y)
-    z = np.where(on_wall, FILLET_R + (a - FLOOR_HALF - arc), z)
+    on_fillet = (a > floor_half) & (a <= floor_half + arc)
+    phi = (a - floor_half) / fillet_r
+    y = np.where(on_fillet, floor_half + fillet_r * np.sin(phi), y)
+    z = np.where(on_fillet, fillet_r * (1.0 - np.cos(phi)), z)
+    on_wall = a > floor_half + arc
+    y = np.where(on_wall, floor_half + fillet_r, y)
+    z = np.where(on_wall, fillet_r + (a - floor_half - arc), z)
     return np.column_stack([np.sign(w) * y, z])
 
 
@@ -72,14 +80,18 @@ def standard_profile_distance(y: np.ndarray, z: np.ndarray) -> np.ndarray:
     return np.minimum(np.minimum(d_floor, d_arc), d_wall)
 
 
-def straight_path(slope: float = 0.0) -> Path:
-    """Straight line descending at ``slope`` (rad) along +X; sections perpendicular to it."""
+def straight_path(slope: float = 0.0, bank: float = 0.0) -> Path:
+    """Straight line descending at ``slope`` (rad) along +X; sections perpendicular to it,
+    turned by ``bank`` (rad) about the direction of travel (positive: the left side up)."""
 
     def path(s: np.ndarray):
         d = np.array([np.cos(slope), 0.0, -np.sin(slope)])
         up = np.array([np.sin(slope), 0.0, np.cos(slope)])
+        y = np.array([0.0, 1.0, 0.0])
+        left = np.cos(bank) * y + np.sin(bank) * up
+        up = -np.sin(bank) * y + np.cos(bank) * up
         c = s[:, None] * d
-        return c, np.tile([0.0, 1.0, 0.0], (len(s), 1)), np.tile(up, (len(s), 1))
+        return c, np.tile(left, (len(s), 1)), np.tile(up, (len(s), 1))
 
     return path
 

@@ -15,6 +15,7 @@ import numpy as np
 from skeleton_exudyn.core.errors import LeftTrack
 from skeleton_exudyn.core.stepping import SledState, StepDiagnostics
 from track_builder.grid import SectionGrid
+from track_builder.synthetic import standard_profile_yz
 
 G = 9.81
 SLOPE = 0.10
@@ -26,23 +27,13 @@ STRAIGHT1, CURVE_LEN, STRAIGHT2 = 60.0, RADIUS * np.pi / 2, 80.0
 def section_profile(n: int = 80) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Standard straight section: (w, lateral, height) of n points, right wall top first."""
     half_floor, r, wall = 0.625, 0.125, 0.475
-    # one half, from the centre outwards: floor, fillet, wall
-    arc = np.pi / 2 * r
-    total = half_floor + arc + (wall - r)
+    # one half, from the centre outwards: floor, fillet, wall up to 0.475 m
+    total = half_floor + np.pi / 2 * r + (wall - r)
     m = n // 2
     w = (np.arange(m) + 0.5) * total / (m - 0.5)  # evenly spaced, last one at the wall top
-    lat = np.empty(m)
-    h = np.empty(m)
-    for j, x in enumerate(w):
-        if x <= half_floor:
-            lat[j], h[j] = x, 0.0
-        elif x <= half_floor + arc:
-            phi = (x - half_floor) / r
-            lat[j], h[j] = half_floor + r * np.sin(phi), r * (1 - np.cos(phi))
-        else:
-            lat[j], h[j] = half_floor + r, r + (x - half_floor - arc)
     w_all = np.concatenate([-w[::-1], w])
-    return w_all, np.concatenate([-lat[::-1], lat]), np.concatenate([h[::-1], h])
+    yz = standard_profile_yz(w_all, half_floor, r)
+    return w_all, yz[:, 0], yz[:, 1]
 
 
 def centre_frame(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

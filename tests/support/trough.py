@@ -2,8 +2,12 @@
 
 ``trough_surface`` builds a straight inclined channel (floor, fillet arcs, vertical walls)
 as a SectionGrid and the product's Surface through it, so every test uses the product's
-closest-point kernel. ``random_state``, ``perturb`` and ``tangent_projector`` serve the
-finite-difference checks of the model's Jacobians.
+closest-point kernel. The section is ``track_builder.synthetic``'s shape (flat floor,
+quarter-circle fillets, vertical walls) swept along its (banked) straight path, with this
+channel's own dimensions and sampling: a 1.4 m floor, 0.8 m of wall above each fillet
+(the standard section has 1.25 m and 0.475 m) and dense fillet sampling; the model and
+solver tests' states and tolerances were set on this channel. ``random_state``, ``perturb``
+and ``tangent_projector`` serve the finite-difference checks of the model's Jacobians.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ from scipy.spatial.transform import Rotation
 from skeleton_exudyn.model.sled import SledModel
 from track_builder.grid import SectionGrid
 from track_builder.surface import Surface
+from track_builder.synthetic import standard_profile_yz, straight_path, swept_grid
 
 FLOOR_HALF = 0.7  # m, half width of the flat floor
 FILLET = 0.125  # m, fillet radius
@@ -32,22 +37,6 @@ def _profile_w(
     return np.concatenate([-half[:0:-1], half])
 
 
-def _profile(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Lateral and vertical coordinates (m) of the channel section at arc length w."""
-    aw = np.abs(w)
-    sg = np.sign(w)
-    lat = aw.copy()
-    up = np.zeros_like(w)
-    f = (aw > FLOOR_HALF) & (aw <= FLOOR_HALF + 0.5 * np.pi * FILLET)
-    phi = (aw[f] - FLOOR_HALF) / FILLET
-    lat[f] = FLOOR_HALF + FILLET * np.sin(phi)
-    up[f] = FILLET * (1.0 - np.cos(phi))
-    wl = aw > FLOOR_HALF + 0.5 * np.pi * FILLET
-    lat[wl] = FLOOR_HALF + FILLET
-    up[wl] = FILLET + aw[wl] - FLOOR_HALF - 0.5 * np.pi * FILLET
-    return sg * lat, up
-
-
 def trough_grid(
     slope: float = 0.1,
     length: float = 700.0,
@@ -58,19 +47,10 @@ def trough_grid(
     """Straight channel falling ``slope`` (rise/run) along +X, sections every ``ds`` m;
     ``wall`` m of straight wall above each fillet; the section turned by ``bank`` rad about
     the track direction (positive: the left side up)."""
-    th = np.arctan(slope)
     s = np.arange(0.0, length + 0.5 * ds, ds)
     w = _profile_w(wall)
-    lat, up = _profile(w)
-    t = np.array([np.cos(th), 0.0, -np.sin(th)])
-    n0 = np.array([np.sin(th), 0.0, np.cos(th)])
-    y = np.array([0.0, 1.0, 0.0])
-    left = np.cos(bank) * y + np.sin(bank) * n0
-    n0 = -np.sin(bank) * y + np.cos(bank) * n0
-    pts = s[:, None, None] * t + lat[None, :, None] * left + up[None, :, None] * n0
-    return SectionGrid(
-        s=s, w=w, points=pts, u=np.tile(w, (len(s), 1)), segment=np.zeros(len(s), dtype=np.int64)
-    )
+    yz = standard_profile_yz(w, FLOOR_HALF, FILLET)
+    return swept_grid(s, w, yz, straight_path(np.arctan(slope), bank))
 
 
 _CACHE: dict = {}
