@@ -20,16 +20,8 @@ filled only after every file has been rendered, so a failure leaves nothing part
 """
 
 from skeleton_exudyn.analysis.report.build import build_report, publish, won_lost_summary
-from skeleton_exudyn.analysis.report.figures import (
-    COMPARE_FIGURES,
-    RUN_FIGURES,
-    Figure,
-    render_figure,
-    render_overview,
-)
+from skeleton_exudyn.analysis.report.figures import COMPARE_FIGURES, RUN_FIGURES
 from skeleton_exudyn.analysis.report.summary import (
-    Run,
-    TrackInfo,
     compare_summary,
     contacts_line,
     load_run,
@@ -41,16 +33,11 @@ from skeleton_exudyn.analysis.report.summary import (
 __all__ = [
     "COMPARE_FIGURES",
     "RUN_FIGURES",
-    "Figure",
-    "Run",
-    "TrackInfo",
     "build_report",
     "compare_summary",
     "contacts_line",
     "load_run",
     "publish",
-    "render_figure",
-    "render_overview",
     "summarize",
     "summary_lines",
     "track_info",
