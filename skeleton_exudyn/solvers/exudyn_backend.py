@@ -423,7 +423,8 @@ class ExudynStepper(SledStepperBase):
     def force_kernel_us(self, reps: int = 2000) -> float:
         """Microseconds of one kinematics + force evaluation inside the compiled force
         function at the current state: the call's own overhead, measured on cache hits,
-        taken off. Counts as ``2 reps`` model evaluations (read the counters before)."""
+        taken off. The state is left as it was; the model's evaluation counter grows (read it
+        before)."""
         sd = self.mbs.systemData
         q, qd = tuple(sd.GetODE2Coordinates()), tuple(sd.GetODE2Coordinates_t())
         args, model = self.model.kernel_arguments, self.model
