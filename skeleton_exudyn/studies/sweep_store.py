@@ -5,7 +5,6 @@ from __future__ import annotations
 import io
 import json
 import os
-import platform
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -210,30 +209,7 @@ def read_sweep_meta(path: Path) -> dict[str, Any]:
 
 def versions() -> dict[str, str]:
     """Software versions recorded beside a sweep's results."""
-    import dask
-    import distributed
-    import numba
-    import pandas
-    import pyarrow
-    import scipy
+    from skeleton_exudyn.run.versions import versions as collect
 
-    from skeleton_exudyn import __version__
-
-    out = {
-        "skeleton": __version__,
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "scipy": scipy.__version__,
-        "numba": numba.__version__,
-        "dask": dask.__version__,
-        "distributed": distributed.__version__,
-        "pandas": pandas.__version__,
-        "pyarrow": pyarrow.__version__,
-    }
-    try:
-        import exudyn
-
-        out["exudyn"] = exudyn.__version__
-    except ImportError:  # pragma: no cover
-        pass
-    return out
+    packages = ("skeleton", "python", "numpy", "scipy", "numba", "dask", "distributed")
+    return collect(packages + ("pandas", "pyarrow", "exudyn"))
