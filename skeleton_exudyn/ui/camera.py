@@ -77,6 +77,22 @@ class Camera:
         p[3, 2] = -1.0
         return p
 
+    def sees(self, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        """Which spheres (centres (n, 3), radii (n,), m, frame N) reach into the view
+        frustum (between near and far, within the picture's four edges): (n,) bool."""
+        cam = (np.asarray(centres, dtype=float) - np.asarray(self.eye, dtype=float)) @ (
+            self.basis().T
+        )
+        r = np.asarray(radii, dtype=float)
+        depth = -cam[:, 2]
+        ok = (depth + r > self.near) & (depth - r < self.far)
+        for half, axis in ((0.5 * self.size[0], 0), (0.5 * self.size[1], 1)):
+            a = math.atan2(half, self.focal)  # half opening angle
+            ca, sa = math.cos(a), math.sin(a)
+            # distance inside each of the two side planes through the eye
+            ok &= (sa * depth - ca * cam[:, axis] > -r) & (sa * depth + ca * cam[:, axis] > -r)
+        return ok
+
     def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pixels (..., 2) (x right, y down from the top-left corner) and depth along
         forward (..., ) m of world points (..., 3); depth <= near means not drawn."""

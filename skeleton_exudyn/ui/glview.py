@@ -45,6 +45,7 @@ GHOST_RGBA = (0.25, 0.55, 1.0, 0.45)
 SCALES = (1.0, 0.75, 0.5)
 SUN = np.array([0.45, -0.35, 0.82]) / np.linalg.norm([0.45, -0.35, 0.82])
 FOG = (0.80, 0.86, 0.93)
+GROUND = (0.90, 0.92, 0.95)  # snow below the horizon: the clear colour of every picture
 LINE_COLOURS = {"start": (0.1, 0.75, 0.2), "finish": (0.85, 0.1, 0.1)}
 SPLIT_COLOUR = (0.95, 0.75, 0.05)
 LABEL_W, LABEL_H = 512, 96
@@ -66,15 +67,17 @@ void main() { f_col = vec4(v_col, 1.0); }
 
 
 def sky_dome(n_az: int = 72) -> np.ndarray:
-    """Triangles of the sky, distant ridges and snowy ground around the viewer: (n, 6) float32
-    rows of direction (unit, frame N) and colour. Colours live on the vertices, so the
-    fragments only interpolate (the cheapest pixel a software rasteriser can draw)."""
+    """Triangles of the sky and the distant ridges and wooded hills around the viewer, from
+    just below the horizon up: (n, 6) float32 rows of direction (unit, frame N) and colour.
+    Colours live on the vertices, so the fragments only interpolate (the cheapest pixel a
+    software rasteriser can draw)."""
     az = np.linspace(0.0, 2.0 * np.pi, n_az + 1)
     ridge = 0.050 + 0.020 * np.sin(3 * az + 1.0) + 0.012 * np.sin(7 * az + 2.0)
     ridge += 0.006 * np.sin(17 * az + 0.4)
     hill = 0.020 + 0.010 * np.sin(5 * az + 2.5) + 0.005 * np.sin(11 * az)
-    ground = [(-0.5 * np.pi, (0.78, 0.82, 0.86)), (-0.25, (0.84, 0.87, 0.91))]
-    ground += [(-0.02, (0.90, 0.92, 0.95))]
+    # the snowy ground below the horizon is the framebuffer's clear colour (:data:`GROUND`):
+    # a dome part there would be depth-tested under every track pixel for nothing
+    ground = [(-0.02, GROUND)]
     sky = [(0.12, (0.66, 0.77, 0.90)), (0.45, (0.42, 0.60, 0.86))]
     sky += [(0.5 * np.pi, (0.26, 0.46, 0.80))]
     cols = []
@@ -331,7 +334,7 @@ class GLRenderer:
         self._track = gl.program(vertex_shader=_TRACK_VS, fragment_shader=_TRACK_FS)
         self._track_vbo = None
         self._max_verts = 0
-        self._last_rows = -1
+        self.cull = True  # draw only the sections the camera can see
 
         self._max_tris = 0
         self._track_ibo = None
@@ -456,9 +459,15 @@ class GLRenderer:
             cam.eye - self.origin, cam.forward, cam.up, cam.fov, cam.size, cam.near, cam.far
         )
 
-    def _upload_window(self, station: float) -> int:
-        """Write the track window around ``station`` into the dynamic buffers; triangles."""
-        verts, tris = self.geometry.window(station, behind=self.view_behind, ahead=self.view_ahead)
+    def _upload_window(self, station: float, cam: Camera | None = None) -> int:
+        """Write the track window around ``station`` into the dynamic buffers (only the
+        sections ``cam``, in the drawing frame, can see); returns its triangles."""
+        verts, tris = self.geometry.window(
+            station,
+            behind=self.view_behind,
+            ahead=self.view_ahead,
+            camera=cam if self.cull else None,
+        )
         n = len(tris)
         if n > self._max_tris or len(verts) > self._max_verts:
             gl = self.ctx
@@ -475,10 +484,8 @@ class GLRenderer:
                 index_buffer=self._track_ibo,
                 index_element_size=4,
             )
-        self._track_vbo.write(verts.tobytes())
-        if self._last_rows != len(verts):
-            self._track_ibo.write(tris.tobytes())
-            self._last_rows = len(verts)
+        self._track_vbo.write(verts)
+        self._track_ibo.write(tris)
         return n
 
     def _draw_sled(self, vp: np.ndarray, pos: np.ndarray, quat: np.ndarray, tint) -> None:
@@ -499,15 +506,15 @@ class GLRenderer:
         local = self._local(cam)
         vp = local.projection_matrix() @ local.view_matrix()
         gl = self.ctx
-        fbo, size, _, _ = self._target()
+        fbo, size = self._target()[:2]
         fbo.use()
         gl.viewport = (0, 0, *size)
-        fbo.clear(depth=1.0)
+        fbo.clear(*GROUND, 1.0, depth=1.0)
         gl.disable(mgl.CULL_FACE)
         gl.disable(mgl.BLEND)
         gl.enable(mgl.DEPTH_TEST)
         gl.depth_func = "<="
-        n = self._upload_window(view.s)
+        n = self._upload_window(view.s, local)
         t = self._track
         t["mvp"].write(_f32(vp))
         t["eye"].value = tuple(local.eye)
@@ -552,7 +559,8 @@ class GLRenderer:
         return cam
 
     def _target(self) -> tuple:
-        """(framebuffer, its size, read buffer, window-size surface or None) of the scale."""
+        """(framebuffer, its size, RGBA read buffer, the surface on that buffer, window-size
+        surface or None) of the current render scale."""
         t = self._targets.get(self.scale)
         if t is None:
             gl = self.ctx
@@ -564,11 +572,13 @@ class GLRenderer:
                 color_attachments=[gl.renderbuffer(size, 4)],
                 depth_attachment=gl.depth_renderbuffer(size),
             )
-            big = None  # the window-size picture of a scaled render: same "RGB" byte order
-            if size != self.size:
-                self._big_bytes = bytearray(self.size[0] * self.size[1] * 3)
-                big = pygame.image.frombuffer(self._big_bytes, self.size, "RGB")
-            t = self._targets[self.scale] = (fbo, size, bytearray(size[0] * size[1] * 3), big)
+            # read back as RGBA, the framebuffer's own layout (a plain copy; RGB costs the
+            # driver a conversion of every pixel), into a buffer that a surface made once
+            # shares; a scaled render is scaled into a window-size surface made once too
+            buf = bytearray(size[0] * size[1] * 4)
+            img = pygame.image.frombuffer(buf, size, "RGBX")
+            big = None if size == self.size else pygame.Surface(self.size, 0, img)
+            t = self._targets[self.scale] = (fbo, size, buf, img, big)
         return t
 
     @property
@@ -579,9 +589,10 @@ class GLRenderer:
     def frame_rgb(self) -> np.ndarray:
         """The framebuffer's picture, (height, width, 3) uint8, top row first (at the
         render scale's size)."""
-        fbo, size, buf, _ = self._target()
-        fbo.read_into(buf, components=3, alignment=1)
-        return np.frombuffer(buf, dtype=np.uint8).reshape(size[1], size[0], 3)
+        fbo, size, buf, _, _ = self._target()
+        fbo.read_into(buf, components=4, alignment=1)
+        rgba = np.frombuffer(buf, dtype=np.uint8).reshape(size[1], size[0], 4)
+        return np.ascontiguousarray(rgba[:, :, :3])
 
     def _adapt(self, cost_ms: float) -> None:
         """Dynamic resolution: move along :data:`SCALES` by the CPU cost of the pictures."""
@@ -603,10 +614,9 @@ class GLRenderer:
         """Paint the picture of ``view`` and the HUD onto ``surface`` (the window's size)."""
         t0, c0 = time.perf_counter(), time.process_time()
         self.render(view)
-        fbo, size, buf, big = self._target()
-        fbo.read_into(buf, components=3, alignment=1)
+        fbo, size, buf, img, big = self._target()
+        fbo.read_into(buf, components=4, alignment=1)
         self.gl_ms = (time.perf_counter() - t0) * 1e3
-        img = pygame.image.frombuffer(buf, size, "RGB")
         if big is not None:
             pygame.transform.scale(img, self.size, big)
             img = big

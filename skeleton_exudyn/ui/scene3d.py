@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from skeleton_exudyn.ui.camera import Camera
 from skeleton_exudyn.ui.render import Renderer
 
 COPING = 0.30  # m, width of the concrete wall top beside the ice
@@ -49,6 +50,16 @@ class TrackGeometry:
     vertices: np.ndarray
     s: np.ndarray
     w_top: tuple[float, float]
+    centres: np.ndarray | None = None
+    radii: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        # a bounding sphere per section (centre (K, 3), radius (K,), m): what the frustum
+        # test of :meth:`window` checks
+        if self.centres is None:
+            p = self.vertices[:, :, 0:3].astype(float)
+            self.centres = 0.5 * (p.min(axis=1) + p.max(axis=1))
+            self.radii = np.linalg.norm(p - self.centres[:, None, :], axis=2).max(axis=1)
 
     @classmethod
     def from_grid(
@@ -134,14 +145,31 @@ class TrackGeometry:
         idx = np.searchsorted(self.s, np.concatenate(picks))
         return np.unique(np.clip(idx, 0, len(self.s) - 1))
 
-    def window(self, station: float, **kwargs: float) -> tuple[np.ndarray, np.ndarray]:
+    def window(
+        self, station: float, camera: Camera | None = None, **kwargs: float
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The drawn window around ``station``: vertices (R C, 8) float32 of the sections
         :meth:`rows` picks, and triangle indices (n, 3) uint32 into them (two triangles per
-        quad between consecutive picked sections). A compact vertex array per frame: the
+        quad between consecutive picked sections). With a ``camera`` (in the geometry's
+        frame) only the bands between two picked sections it can see are kept (a sphere
+        around each band against its frustum). A compact vertex array per frame: the
         software rasteriser shades every vertex of an indexed draw's index range."""
         rows = self.rows(station, **kwargs)
+        C = self.columns
+        tris = grid_triangles(len(rows), C)
+        if camera is not None and len(rows) > 1:
+            c, r = self.centres[rows], self.radii[rows]
+            gap = np.linalg.norm(c[1:] - c[:-1], axis=1)
+            seen = camera.sees(0.5 * (c[1:] + c[:-1]), np.maximum(r[1:], r[:-1]) + 0.5 * gap)
+            keep = np.zeros(len(rows), dtype=bool)
+            keep[:-1] |= seen
+            keep[1:] |= seen
+            new_row = np.cumsum(keep) - 1
+            tris = tris.reshape(len(rows) - 1, -1, 3)[seen].reshape(-1, 3)
+            tris = (new_row[tris // C] * C + tris % C).astype(np.uint32)
+            rows = rows[keep]
         verts = self.vertices[rows].reshape(-1, 8)
-        return verts, grid_triangles(len(rows), self.columns)
+        return verts, tris
 
 
 def line_strips(

@@ -253,6 +253,40 @@ def test_the_track_window_is_bounded_whatever_the_track_length():
     assert s[rows].min() >= 1000.0 - 31 and s[rows].max() <= 1000.0 + 165
 
 
+def test_the_frustum_test_keeps_what_the_camera_sees_and_no_more():
+    cam = Camera(
+        np.zeros(3), np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]), 90.0, (200, 100)
+    )
+    centres = np.array(
+        [
+            [10.0, 0.0, 0.0],  # straight ahead
+            [-3.0, 0.0, 0.0],  # behind, out of reach
+            [-0.5, 0.0, 0.0],  # behind, but its sphere reaches past the near plane
+            [10.0, -12.0, 0.0],  # right of the 45 deg edge by 2 m / sqrt 2 = 1.41 m
+            [10.0, 0.0, 6.5],  # 1.5 m above the top edge (5 m: half height 50 px, focal 100)
+            [500.0, 0.0, 0.0],  # beyond the far plane
+        ]
+    )
+    np.testing.assert_array_equal(
+        cam.sees(centres, np.ones(6)), [True, False, True, False, False, False]
+    )
+    assert cam.sees(centres[3:4], [1.5])[0]  # a wider sphere reaches over the edge
+
+
+def test_culled_sections_change_no_pixel(ctx, grid):
+    """Drawing only the sections the camera sees gives the same picture as drawing all of
+    them, with fewer triangles."""
+    r = renderer(ctx, grid)
+    for cam in ("eye", "chase", "top"):
+        view = view_at(80.0, 0.3)
+        r.cull = True
+        culled, n_culled = frame(r, view, cam), r.triangles_drawn
+        r.cull = False
+        full, n_full = frame(r, view, cam), r.triangles_drawn
+        np.testing.assert_array_equal(culled, full)
+        assert n_culled < n_full
+
+
 def test_timing_lines_are_start_splits_and_finish_not_curve_points():
     pts = [("C1 in", 50.0), ("start", 0.0), ("split1", 300.0), ("C1 out", 88.0), ("finish", 9.0)]
     assert [n for n, _ in line_points(pts)] == ["start", "split1", "finish"]
