@@ -81,6 +81,7 @@ def cmd_play(args: argparse.Namespace) -> int:
     from skeleton_exudyn.run.runlog import check_output, default_log_path, latest_log_path
     from skeleton_exudyn.run.scene import load_scene
     from skeleton_exudyn.run.session import make_autopilot, make_input, prepare_run
+    from skeleton_exudyn.ui import pacing, window
     from skeleton_exudyn.ui import play as ui
 
     if not args.speed > 0:
@@ -98,7 +99,7 @@ def cmd_play(args: argparse.Namespace) -> int:
 
         sensors = sensor_config(args, scene.sensors)
         mapping = sensor_mapping(sensors, scene.params)
-    if kind not in ("script", "autopilot") and ui.headless() and args.duration is None:
+    if kind not in ("script", "autopilot") and window.headless() and args.duration is None:
         raise SkeletonError(
             "interactive input without a display needs --duration "
             "(or use --input script / autopilot)"
@@ -141,14 +142,14 @@ def cmd_play(args: argparse.Namespace) -> int:
             **coach.session_options(),
         )
 
-    options = ui.LoopOptions(
+    options = pacing.LoopOptions(
         speed=args.speed,
-        hold_at_end=not ui.headless() and kind in ("controller", "keyboard", "sensors"),
+        hold_at_end=not window.headless() and kind in ("controller", "keyboard", "sensors"),
         screenshot=args.screenshot,
         label=kind,
         size=size,
     )
-    screen = ui.open_window(options.size, f"Skeleton - {scene.name}")
+    screen = window.open_window(options.size, f"Skeleton - {scene.name}")
     renderer = view_from_args(
         args, track, options.size, scene.params.m_alpha_max, scene.params.m_hs_max
     )
@@ -173,10 +174,10 @@ def cmd_play(args: argparse.Namespace) -> int:
         )
     try:
         # Ctrl-C, SIGTERM and SIGHUP end the run like the quit key: at the next frame
-        with stop_on_signals(raise_=False, on_signal=ui.post_quit) as signals:
+        with stop_on_signals(raise_=False, on_signal=window.post_quit) as signals:
             result = loop.run()
     finally:
-        ui.close_window()
+        window.close_window()
         for part in (getattr(source, "human", source), telemetry):
             if hasattr(part, "close"):
                 part.close()
@@ -194,7 +195,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     """``skeleton replay RUN.npz [--speed] [--screenshot] [--duration]``."""
     from skeleton_exudyn.run.runlog import read_runlog
     from skeleton_exudyn.run.session import load_log_track
-    from skeleton_exudyn.ui import play as ui
+    from skeleton_exudyn.ui import pacing, replay, window
 
     if not args.speed > 0:
         raise ValueError(f"--speed must be > 0, got {args.speed}")
@@ -209,23 +210,23 @@ def cmd_replay(args: argparse.Namespace) -> int:
     track, note = load_log_track(log.meta)
     if track is None:
         raise SkeletonError(f"{args.log}: {note}")
-    options = ui.LoopOptions(
+    options = pacing.LoopOptions(
         speed=args.speed,
         screenshot=args.screenshot,
         max_wall=args.duration,
-        hold_at_end=not ui.headless(),
+        hold_at_end=not window.headless(),
         label="replay",
         size=size,
     )
     params = log.meta.get("params", {})
-    screen = ui.open_window(options.size, f"Skeleton replay - {Path(args.log).name}")
+    screen = window.open_window(options.size, f"Skeleton replay - {Path(args.log).name}")
     renderer = view_from_args(
         args, track, options.size, params.get("m_alpha_max", 100.0), params.get("m_hs_max", 10.0)
     )
     try:
-        result = ui.ReplayLoop(ui.LogPlayback(log), renderer, screen, options=options).run()
+        result = replay.ReplayLoop(replay.LogPlayback(log), renderer, screen, options=options).run()
     finally:
-        ui.close_window()
+        window.close_window()
     result["incomplete"] = log.incomplete
     if log.incomplete and not getattr(args, "json", False):
         print(

@@ -115,7 +115,7 @@ def shots(args: argparse.Namespace) -> dict[str, Any]:
 
     from skeleton_exudyn.ui.camera import CAMERAS
     from skeleton_exudyn.ui.glview import GLRenderer
-    from skeleton_exudyn.ui.play import open_window
+    from skeleton_exudyn.ui.window import open_window
 
     size = parse_size(args.size)
     track, poses = _setup(args.track, args.log)
@@ -164,8 +164,8 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
     picture of each in turn per pose, so both see the same machine load."""
     from skeleton_exudyn.ui.camera import CAMERAS
     from skeleton_exudyn.ui.glview import GLRenderer, create_context
-    from skeleton_exudyn.ui.play import open_window
     from skeleton_exudyn.ui.render import Renderer
+    from skeleton_exudyn.ui.window import open_window
 
     track, poses = _setup(args.track, args.log)
     t0 = poses.at_station(float(args.from_station))

@@ -37,8 +37,6 @@ def make_renderer(
     ``camera``, athlete's-eye field of view ``fov`` deg widening by ``speed_fov`` deg at
     40 m/s, camera shake ``shake`` m, render
     scale ``render_scale``: see :class:`skeleton_exudyn.ui.glview.GLRenderer`) or "2d"."""
-    from skeleton_exudyn.ui.play import renderer_for
-
     if kind == "gl":
         try:
             from skeleton_exudyn.ui.glview import GLRenderer
@@ -59,3 +57,16 @@ def make_renderer(
     elif kind != "2d":
         raise ValueError(f"--renderer must be gl or 2d, got {kind!r}")
     return renderer_for(track, size, m_alpha_max, m_hs_max)
+
+
+def renderer_for(
+    track: Any, size: tuple[int, int], m_alpha_max: float = 100.0, m_hs_max: float = 10.0
+) -> Any:
+    """The 2D painter's renderer of a track object (``.grid`` section grid,
+    ``.timing_points``)."""
+    from skeleton_exudyn.ui.render import Renderer
+
+    timing = list(getattr(track, "timing_points", ()) or ())
+    return Renderer.from_grid(
+        size, track.grid, timing=timing, m_alpha_max=m_alpha_max, m_hs_max=m_hs_max
+    )

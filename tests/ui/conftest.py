@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from skeleton_exudyn.ui.play import open_window
 from skeleton_exudyn.ui.render import Renderer
+from skeleton_exudyn.ui.window import open_window
 from tests.support.play_loop import SIZE
 from tests.support.play_track import TIMING, make_grid
 

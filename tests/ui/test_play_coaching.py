@@ -11,7 +11,8 @@ import pytest
 from skeleton_exudyn.core.inputs import ScriptInput, Timeline
 from skeleton_exudyn.run.runlog import RunLogWriter, read_runlog
 from skeleton_exudyn.run.session import RunSession
-from skeleton_exudyn.ui.play import FrameGC, GhostRun, LoopOptions, PlayLoop, attempt_path
+from skeleton_exudyn.ui.pacing import FrameGC, LoopOptions
+from skeleton_exudyn.ui.play import GhostRun, PlayLoop, attempt_path
 from skeleton_exudyn.ui.sound import Sound
 from tests.support.play_loop import META, SIZE, FakeClock, Scheduled, key
 from tests.support.play_track import FINISH, TIMING, SlidingPoint

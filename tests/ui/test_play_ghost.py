@@ -25,7 +25,7 @@ def renderer(screen):
 
 @pytest.fixture(scope="module")
 def screen():
-    from skeleton_exudyn.ui.play import open_window
+    from skeleton_exudyn.ui.window import open_window
 
     return open_window(SIZE)
 

@@ -15,7 +15,8 @@ from skeleton_exudyn.core.inputs import ScriptInput, Timeline
 from skeleton_exudyn.run.runlog import RunLogWriter, read_runlog
 from skeleton_exudyn.run.session import RunSession
 from skeleton_exudyn.ui.devices import GameController, KeyboardInput
-from skeleton_exudyn.ui.play import LoopOptions, Pacer, PlayLoop, attempt_path
+from skeleton_exudyn.ui.pacing import LoopOptions, Pacer
+from skeleton_exudyn.ui.play import PlayLoop, attempt_path
 from skeleton_exudyn.ui.render import Renderer
 from tests.support.play_loop import META, SIZE, FakeClock, Scheduled, key, script
 from tests.support.play_track import FINISH, TIMING, SlidingPoint, make_grid

@@ -10,8 +10,8 @@ import numpy as np
 import pygame
 import pytest
 
-from skeleton_exudyn.ui.play import open_window
 from skeleton_exudyn.ui.render import FLOOR, Renderer, ViewState, head_position
+from skeleton_exudyn.ui.window import open_window
 from tests.support.play_track import TIMING, SlidingPoint, make_grid
 
 SIZE = (640, 360)

@@ -13,7 +13,8 @@ import pytest
 from skeleton_exudyn.cli.main import main
 from skeleton_exudyn.run.runlog import RunLogWriter, read_runlog
 from skeleton_exudyn.run.session import RunSession
-from skeleton_exudyn.ui.play import LogPlayback, LoopOptions, ReplayLoop
+from skeleton_exudyn.ui.pacing import LoopOptions
+from skeleton_exudyn.ui.replay import LogPlayback, ReplayLoop
 from tests.support.play_loop import META, SIZE, FakeClock, Scheduled, key, script
 from tests.support.play_track import FINISH, TIMING, SlidingPoint
 
