@@ -67,7 +67,13 @@ def add_replay_parser(sub) -> None:
     p.add_argument("log", help="run log (.npz) to watch")
     p.add_argument("--speed", type=float, default=1.0, help="replay speed (1 = real time)")
     p.add_argument("--screenshot", help="save the last drawn frame to this PNG")
-    p.add_argument("--duration", type=float, help="stop after this much wall time, s")
+    p.add_argument(
+        "--duration",
+        type=float,
+        help="s of the log's simulated time to replay from its start, as in run and play "
+        "(default: to its end)",
+    )
+    p.add_argument("--max-wall", type=float, help="stop after this much wall-clock time, s")
     add_view_options(p)
     add_json_option(p)
     p.set_defaults(func=cmd_replay)
@@ -192,13 +198,16 @@ def cmd_play(args: argparse.Namespace) -> int:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    """``skeleton replay RUN.npz [--speed] [--screenshot] [--duration]``."""
+    """``skeleton replay RUN.npz [--speed] [--screenshot] [--duration] [--max-wall]``."""
     from skeleton_exudyn.run.runlog import read_runlog
     from skeleton_exudyn.run.session import load_log_track
     from skeleton_exudyn.ui import pacing, replay, window
 
     if not args.speed > 0:
         raise ValueError(f"--speed must be > 0, got {args.speed}")
+    for name, value in (("--duration", args.duration), ("--max-wall", args.max_wall)):
+        if value is not None and not value > 0:
+            raise ValueError(f"{name} must be > 0 s, got {value}")
     size = window_size(args)
     from skeleton_exudyn.ui.display import check_display
 
@@ -213,7 +222,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     options = pacing.LoopOptions(
         speed=args.speed,
         screenshot=args.screenshot,
-        max_wall=args.duration,
+        max_wall=args.max_wall,
+        duration=args.duration,
         hold_at_end=not window.headless(),
         label="replay",
         size=size,

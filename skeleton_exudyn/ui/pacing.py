@@ -149,6 +149,8 @@ class LoopOptions:
     fps : pictures per wall second.  size : window (width, height), px.  hold_at_end : keep
     the window open after the run ends (until quit or restart).  screenshot : PNG path of
     the last drawn frame.  max_wall : stop after this many wall seconds (None: no limit).
+    duration : replay only, s of the log's (simulated) time shown from its start (None: to
+    its end; play's simulated time limit is the scene's).
     """
 
     speed: float = 1.0
@@ -158,6 +160,7 @@ class LoopOptions:
     screenshot: str | Path | None = None
     max_wall: float | None = None
     label: str = ""
+    duration: float | None = None
 
 
 @dataclass

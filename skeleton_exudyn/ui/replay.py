@@ -97,10 +97,12 @@ class ReplayLoop:
         self.shown: list[float] = []
 
     def run(self) -> dict[str, Any]:
-        """Replay until the end of the log (or quit / ``max_wall``); return what was shown."""
+        """Replay until the end of the log or of ``duration`` s of it (or quit / ``max_wall``
+        wall s); return what was shown."""
         opts, pb = self.options, self.playback
         speed, paused = opts.speed, False
         t = pb.t_start
+        t_stop = pb.t_end if opts.duration is None else min(pb.t_end, t + opts.duration)
         wall_start = last = self.clock()
         frame_period = 1.0 / opts.fps
         quit_ = False
@@ -119,8 +121,8 @@ class ReplayLoop:
             if not paused:
                 t += speed * (now - last)
             last = now
-            t = min(max(t + SEEK * keys.seek, pb.t_start), pb.t_end)
-            at_end = t >= pb.t_end
+            t = min(max(t + SEEK * keys.seek, pb.t_start), t_stop)
+            at_end = t >= t_stop
             view = pb.view(
                 t,
                 play_speed=speed,
@@ -145,6 +147,7 @@ class ReplayLoop:
             "frames": len(self.shown),
             "replay_time": self.shown[-1] if self.shown else pb.t_start,
             "log_end": pb.t_end,
+            "replay_end": t_stop,
             "quit": quit_,
             **self.frame_times.stats(),
         }

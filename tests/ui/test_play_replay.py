@@ -87,7 +87,7 @@ def test_replay_runs_at_the_play_speed_to_the_end(log, renderer, screen, tmp_pat
     assert len({tuple(c) for c in img.reshape(-1, 3)[::11]}) > 20
 
 
-def test_replay_pause_seek_and_wall_duration(log, renderer, screen):
+def test_replay_pause_seek_and_wall_time_limit(log, renderer, screen):
     plan = {
         10: [key(pygame.K_p)],
         12: [key(pygame.K_RIGHT)],
@@ -106,6 +106,26 @@ def test_replay_pause_seek_and_wall_duration(log, renderer, screen):
     assert shown[15] == pytest.approx(shown[14])
     assert shown[16] == pytest.approx(shown[15] + 0.05)  # resumed
     assert shown[17] == pytest.approx(shown[16] + 0.05)
+
+
+def test_replay_duration_is_log_time_from_its_start_at_any_speed(log, renderer, screen):
+    """--duration means simulated (log) seconds in replay as in run and play: 2 s of the log
+    at play speed 4 are 0.5 wall s (10 frames at 20 per s, plus the first)."""
+    t0 = float(log["t"][0])
+    for speed in (1.0, 4.0):
+        result, loop = replay(log, renderer, screen, speed=speed, duration=2.0)
+        assert result["replay_time"] == pytest.approx(t0 + 2.0) and not result["quit"]
+        assert result["replay_end"] == pytest.approx(t0 + 2.0)
+        n = round(2.0 / (speed * 0.05)) + 1  # one more when the summed steps fall short
+        assert n <= result["frames"] <= n + 1
+    result, _ = replay(log, renderer, screen, speed=8.0, duration=1e6)  # longer than the log
+    assert result["replay_time"] == pytest.approx(log["t"][-1])
+
+
+@pytest.mark.parametrize("option", ["--duration", "--max-wall"])
+def test_replay_limits_must_be_positive(log, option, capsys):
+    assert main(["replay", str(log.path), option, "0", "--json"]) == 2
+    assert option in capsys.readouterr().out
 
 
 def test_replay_of_a_missing_or_foreign_file_is_a_clear_error(tmp_path, capsys):
