@@ -49,6 +49,7 @@ GROUND = (0.90, 0.92, 0.95)  # snow below the horizon: the clear colour of every
 LINE_COLOURS = {"start": (0.1, 0.75, 0.2), "finish": (0.85, 0.1, 0.1)}
 SPLIT_COLOUR = (0.95, 0.75, 0.05)
 LABEL_W, LABEL_H = 512, 96
+STAGES = ("submit", "raster", "show", "hud")  # the stages of a picture (GLRenderer.draw)
 _SKY_VS = """
 #version 330
 uniform mat4 vp_rot;   // world direction -> clip (the view's rotation and projection)
@@ -294,7 +295,7 @@ class GLRenderer:
         floor_half_width: float = 0.625,
         ctx: Any = None,
         render_scale: float | str = "auto",
-        budget_ms: float = 11.0,
+        budget_ms: float = 10.0,
     ) -> None:
         import moderngl
 
@@ -325,7 +326,9 @@ class GLRenderer:
         self._since_change = 0
         self._targets: dict[float, tuple] = {}
         self._drawn = 0
-        self._sums = np.zeros(3)  # render scale, triangles, CPU ms of the pictures drawn
+        # sums over the pictures drawn: render scale, triangles, CPU ms, wall ms per stage
+        self._sums = np.zeros(3 + len(STAGES))
+        self.stage_ms: dict[str, float] = {}
         self._sky = gl.program(vertex_shader=_SKY_VS, fragment_shader=_SKY_FS)
         dome = sky_dome()
         self._sky_vao = gl.vertex_array(
@@ -595,7 +598,10 @@ class GLRenderer:
         return np.ascontiguousarray(rgba[:, :, :3])
 
     def _adapt(self, cost_ms: float) -> None:
-        """Dynamic resolution: move along :data:`SCALES` by the CPU cost of the pictures."""
+        """Dynamic resolution: move along :data:`SCALES` by the wall time of the pictures
+        (render, read-back, scale and blit, ms): one step down while its running mean is
+        over ``budget_ms``, one up below 40 % of it (the next scale up costs up to 1.8
+        times as much: no back and forth)."""
         self._since_change += 1
         ema = self._cost_ms
         self._cost_ms = cost_ms if ema is None else 0.9 * ema + 0.1 * cost_ms
@@ -611,33 +617,48 @@ class GLRenderer:
         self._cost_ms, self._since_change = None, 0
 
     def draw(self, surface: pygame.Surface, view: ViewState) -> None:
-        """Paint the picture of ``view`` and the HUD onto ``surface`` (the window's size)."""
+        """Paint the picture of ``view`` and the HUD onto ``surface`` (the window's size).
+
+        Wall ms of each stage go into :attr:`stage_ms`: ``submit`` (the Python side and the
+        driver's vertex work, in this thread), ``raster`` (waiting for the rasteriser's
+        threads and the read-back), ``show`` (scale to the window and blit), ``hud``."""
         t0, c0 = time.perf_counter(), time.process_time()
         self.render(view)
+        t1 = time.perf_counter()
         fbo, size, buf, img, big = self._target()
         fbo.read_into(buf, components=4, alignment=1)
-        self.gl_ms = (time.perf_counter() - t0) * 1e3
+        t2 = time.perf_counter()
+        self.gl_ms = (t2 - t0) * 1e3
         if big is not None:
             pygame.transform.scale(img, self.size, big)
             img = big
         surface.blit(img, (0, 0))
+        t3 = time.perf_counter()
         cost = (time.process_time() - c0) * 1e3
         if self.auto_scale:
-            self._adapt(cost)
-        self._drawn += 1
-        self._sums += np.array([self.scale, self.triangles_drawn, cost])
+            # wall time: what the frame budget is made of, stretched when the machine is
+            # shared (a lower scale then also takes less of the others' cores)
+            self._adapt((t3 - t0) * 1e3)
         self.hud.draw(surface, view, self.camera_name, show_map=self.show_map)
+        t4 = time.perf_counter()
+        stages = np.array([t1 - t0, t2 - t1, t3 - t2, t4 - t3]) * 1e3
+        self.stage_ms = dict(zip(STAGES, stages.tolist(), strict=True))
+        self._drawn += 1
+        self._sums += np.concatenate([[self.scale, self.triangles_drawn, cost], stages])
 
     def stats(self) -> dict[str, Any]:
         """What the pictures drawn so far cost: mean render scale, triangles and CPU ms of
-        the 3D picture (render and read back, without the HUD)."""
+        the 3D picture (render and read back, without the HUD), and the wall ms of each
+        stage of :meth:`draw` (``<stage>_ms_mean``)."""
         mean = self._sums / max(self._drawn, 1)
-        return {
+        out = {
             "view": "gl",
             "render_scale_mean": float(mean[0]),
             "triangles_mean": float(mean[1]),
             "render_cpu_ms_mean": float(mean[2]),
         }
+        out.update({f"{k}_ms_mean": float(v) for k, v in zip(STAGES, mean[3:], strict=True)})
+        return out
 
     def release(self) -> None:
         """Free the OpenGL context if this renderer made it."""

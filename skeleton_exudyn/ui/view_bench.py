@@ -4,6 +4,8 @@
         [--at 250,480,600] [--size 1280x720]
     python -m skeleton_exudyn.ui.view_bench bench [--track park_city] [--log RUN.npz]
         [--sizes 1280x720,960x540] [--frames 300] [--json]
+    python -m skeleton_exudyn.ui.view_bench play [--scene SCENE] [--ghost RUN.npz]
+        [--sizes 1280x720,960x540] [--duration 20] [--render-scale auto] [--json]
 
 The sled's poses come from a run log when one is given (``skeleton run
 scenes/park_city_autopilot.toml --out RUN.npz``: the sled where physics put it, up the wall
@@ -13,7 +15,9 @@ descent of ``--frames`` pictures at 60 per simulated second from the start with 
 (each camera, with and without the ghost) and the 2D view into the same window, and reports
 wall and CPU time per picture (mean, p95, max; process CPU time counts llvmpipe's threads
 too), the triangles drawn and the machine's load average; results on stdout (one JSON
-object with ``--json``), progress on stderr.
+object with ``--json``), progress on stderr. ``play`` times the play loop itself (each case
+a headless ``skeleton play --input autopilot`` in its own process): frame rate, frame times
+after the first second, slow frames (over 20 ms), per-stage means of the 3D picture.
 """
 
 from __future__ import annotations
@@ -189,18 +193,20 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
         flat = Renderer.from_grid(size, track.grid, timing=list(track.timing_points))
         for ghost in (False, True):
             samples: dict[str, list[list[float]]] = {k: [[], []] for k in (*CAMERAS, "2d")}
-            tris: list[int] = []
+            stages: dict[str, list[list[float]]] = {k: [] for k in CAMERAS}
+            tris: dict[str, list[int]] = {k: [] for k in CAMERAS}
             scales: list[float] = []
             for i, t in enumerate(times):
                 view = poses.view(float(t), ghost=ghost)
                 for cam in CAMERAS:
                     gl.camera_name = cam
                     w, c = _timed(gl, screen, view)
-                    tris.append(gl.triangles_drawn)
+                    tris[cam].append(gl.triangles_drawn)
                     scales.append(gl.scale)
                     if i >= skip:
                         samples[cam][0].append(w)
                         samples[cam][1].append(c)
+                        stages[cam].append(list(gl.stage_ms.values()))
                 w, c = _timed(flat, screen, view)
                 if i >= skip:
                     samples["2d"][0].append(w)
@@ -216,7 +222,11 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
                     "cpu": _stats(cpu),
                 }
                 if key != "2d":
-                    case["triangles_mean"] = int(np.mean(tris))
+                    mean = np.mean(stages[key], axis=0)
+                    case["stage_ms_mean"] = {
+                        k: round(float(v), 3) for k, v in zip(gl.stage_ms, mean, strict=True)
+                    }
+                    case["triangles_mean"] = int(np.mean(tris[key]))
                     case["render_scale_mean"] = round(float(np.mean(scales)), 3)
                 results["cases"].append(case)
                 print(json.dumps(case), file=sys.stderr)
@@ -224,6 +234,76 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
     results["load_average"] = {"before": list(load0), "after": list(os.getloadavg())}
     ctx.release()
     return results
+
+
+PLAY_FIELDS = (
+    "fps",
+    "frames",
+    "frame_ms_mean",
+    "frame_ms_p95",
+    "frame_ms_max",
+    "slow_frames",
+    "late_frames",
+    "draw_ms_mean",
+    "draw_ms_p95",
+    "draw_ms_max",
+    "frame_cpu_ms_mean",
+    "render_scale_mean",
+    "triangles_mean",
+    "submit_ms_mean",
+    "raster_ms_mean",
+    "show_ms_mean",
+    "hud_ms_mean",
+)
+
+
+def play(args: argparse.Namespace) -> dict[str, Any]:
+    """Time the play loop itself: ``skeleton play SCENE --input autopilot`` for
+    ``--duration`` s of simulated time (real time, physics at the scene's dt) per window
+    size, renderer (3D and 2D, one after the other) and with and without the ghost; each
+    in its own process, its log and history in a temporary folder. Frame figures of the
+    loop's result (``frame_ms_*`` and ``slow_frames`` count frames after the first second)
+    and the load average before and after each case."""
+    import subprocess
+    import tempfile
+
+    cases = []
+    ghosts = [None] if not args.ghost else [None, args.ghost]
+    with tempfile.TemporaryDirectory(prefix="view-bench-") as tmp:
+        env = dict(os.environ, SKELETON_DATA=tmp, SDL_VIDEODRIVER="dummy")
+        env.setdefault("SDL_AUDIODRIVER", "dummy")
+        for text in args.sizes.split(","):
+            parse_size(text)
+            for ghost in ghosts:
+                for kind in args.renderers.split(","):
+                    cmd = [sys.executable, "-m", "skeleton_exudyn.cli", "play", args.scene]
+                    cmd += ["--input", "autopilot", "--duration", str(args.duration)]
+                    cmd += ["--size", text, "--renderer", kind, "--camera", args.camera]
+                    cmd += ["--render-scale", args.render_scale, "--mute", "--quiet", "--json"]
+                    cmd += ["--out", str(Path(tmp) / f"play_{len(cases)}.npz")]
+                    if ghost:
+                        cmd += ["--ghost", ghost]
+                    load0 = os.getloadavg()
+                    done = subprocess.run(cmd, capture_output=True, text=True, env=env)
+                    try:
+                        result = json.loads(done.stdout)
+                    except ValueError:
+                        raise RuntimeError(
+                            f"play failed (exit {done.returncode}): {done.stderr.strip()[-300:]}"
+                        ) from None
+                    if "error" in result:
+                        raise RuntimeError(f"play {text} {kind}: {result['error']}")
+                    case = {"renderer": kind, "size": text, "ghost": bool(ghost)}
+                    case["camera"] = args.camera if kind == "gl" else "2d"
+                    case.update({k: _rounded(result[k]) for k in PLAY_FIELDS if k in result})
+                    case["load_average"] = [list(load0), list(os.getloadavg())]
+                    cases.append(case)
+                    print(json.dumps(case), file=sys.stderr)
+    return {"scene": args.scene, "duration": args.duration, "cpus": os.cpu_count(), "cases": cases}
+
+
+def _rounded(v: Any) -> Any:
+    return round(v, 2) if isinstance(v, float) else v
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -239,6 +319,15 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--frames", type=int, default=300)
     b.add_argument("--from-station", type=float, default=420.0)
     b.add_argument("--render-scale", default="1", choices=["auto", "1", "0.75", "0.5"])
+    c = sub.add_parser("play", help="time the play loop (3D and 2D view, with and without ghost)")
+    c.add_argument("--scene", default="scenes/park_city_autopilot.toml")
+    c.add_argument("--sizes", default="1280x720,960x540")
+    c.add_argument("--duration", type=float, default=20.0, help="s of simulated time per case")
+    c.add_argument("--ghost", help="run log raced as the ghost (also timed without it)")
+    c.add_argument("--renderers", default="gl,2d")
+    c.add_argument("--camera", default="chase", choices=["eye", "chase", "top"])
+    c.add_argument("--render-scale", default="auto", choices=["auto", "1", "0.75", "0.5"])
+    c.add_argument("--json", action="store_true")
     for q in (a, b):
         q.add_argument("--track", default="park_city")
         q.add_argument("--log", help="run log whose poses are drawn (default: profile line)")
@@ -246,7 +335,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     try:
-        result = shots(args) if args.cmd == "shots" else bench(args)
+        result = {"shots": shots, "bench": bench, "play": play}[args.cmd](args)
     except (ValueError, OSError, RuntimeError) as e:
         print(f"view_bench: {e}", file=sys.stderr)
         return 2

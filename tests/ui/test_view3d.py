@@ -337,7 +337,7 @@ def test_dynamic_resolution_steps_down_when_pictures_cost_too_much(ctx, grid, sc
     r = renderer(ctx, grid, render_scale="auto", budget_ms=5.0)
     assert r.scale == 1.0
     for _ in range(31):
-        r._adapt(20.0)  # 20 ms of CPU per picture against 5
+        r._adapt(20.0)  # 20 ms per picture against 5
     assert r.scale == 0.75
     r.auto_scale = False  # this picture's own cost must not move the scale here
     r.draw(screen, view_at(20.0))
@@ -395,5 +395,25 @@ def test_the_benchmark_times_every_camera_and_the_2d_view(tmp_path, capsys):
     }
     for c in cases.values():
         assert c["frames"] == 2 and 0 < c["cpu"]["mean_ms"] <= c["cpu"]["max_ms"]
+        if c["view"] == "3d":  # the stages of a picture add up to no more than its time
+            assert 0 < sum(c["stage_ms_mean"].values()) <= c["wall"]["mean_ms"] + 1e-3
     assert main(["shots", str(tmp_path), "--size", "10x10"]) == 2
     assert "--size" in capsys.readouterr().err
+
+
+@pytest.mark.slow  # three headless plays, each in its own process (~20 s on a quiet machine)
+def test_the_play_benchmark_times_the_play_loop_per_renderer(capsys):
+    from skeleton_exudyn.ui.view_bench import main
+
+    scene = os.path.join("scenes", "straight_incline.toml")
+    argv = ["play", "--scene", scene, "--duration", "0.3", "--sizes", "160x90", "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [(c["renderer"], c["size"], c["ghost"]) for c in out["cases"]] == [
+        ("gl", "160x90", False),
+        ("2d", "160x90", False),
+    ]
+    for c in out["cases"]:
+        assert c["frames"] >= 2 and c["frame_ms_mean"] > 0 and len(c["load_average"]) == 2
+    assert out["cases"][0]["submit_ms_mean"] > 0  # the 3D view's stages
+    assert main(argv[:-1] + ["--renderers", "gl", "--ghost", "missing.npz"]) == 2
