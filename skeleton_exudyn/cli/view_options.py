@@ -36,7 +36,7 @@ def add_view_options(p: argparse.ArgumentParser) -> None:
         choices=["auto", "1", "0.75", "0.5"],
         default="auto",
         help="share of the window's size the 3D view renders, scaled up to the window; "
-        "auto: lowered while a picture takes more than 10 ms (default)",
+        "auto: lowered while a picture takes more than 12 ms (default)",
     )
 
 

@@ -295,7 +295,7 @@ class GLRenderer:
         floor_half_width: float = 0.625,
         ctx: Any = None,
         render_scale: float | str = "auto",
-        budget_ms: float = 10.0,
+        budget_ms: float = 12.0,
     ) -> None:
         import moderngl
 
