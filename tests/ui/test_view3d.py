@@ -253,6 +253,40 @@ def test_the_track_window_is_bounded_whatever_the_track_length():
     assert s[rows].min() >= 1000.0 - 31 and s[rows].max() <= 1000.0 + 165
 
 
+def test_the_frustum_test_keeps_what_the_camera_sees_and_no_more():
+    cam = Camera(
+        np.zeros(3), np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]), 90.0, (200, 100)
+    )
+    centres = np.array(
+        [
+            [10.0, 0.0, 0.0],  # straight ahead
+            [-3.0, 0.0, 0.0],  # behind, out of reach
+            [-0.5, 0.0, 0.0],  # behind, but its sphere reaches past the near plane
+            [10.0, -12.0, 0.0],  # right of the 45 deg edge by 2 m / sqrt 2 = 1.41 m
+            [10.0, 0.0, 6.5],  # 1.5 m above the top edge (5 m: half height 50 px, focal 100)
+            [500.0, 0.0, 0.0],  # beyond the far plane
+        ]
+    )
+    np.testing.assert_array_equal(
+        cam.sees(centres, np.ones(6)), [True, False, True, False, False, False]
+    )
+    assert cam.sees(centres[3:4], [1.5])[0]  # a wider sphere reaches over the edge
+
+
+def test_culled_sections_change_no_pixel(ctx, grid):
+    """Drawing only the sections the camera sees gives the same picture as drawing all of
+    them, with fewer triangles."""
+    r = renderer(ctx, grid)
+    for cam in ("eye", "chase", "top"):
+        view = view_at(80.0, 0.3)
+        r.cull = True
+        culled, n_culled = frame(r, view, cam), r.triangles_drawn
+        r.cull = False
+        full, n_full = frame(r, view, cam), r.triangles_drawn
+        np.testing.assert_array_equal(culled, full)
+        assert n_culled < n_full
+
+
 def test_timing_lines_are_start_splits_and_finish_not_curve_points():
     pts = [("C1 in", 50.0), ("start", 0.0), ("split1", 300.0), ("C1 out", 88.0), ("finish", 9.0)]
     assert [n for n, _ in line_points(pts)] == ["start", "split1", "finish"]
@@ -303,7 +337,7 @@ def test_dynamic_resolution_steps_down_when_pictures_cost_too_much(ctx, grid, sc
     r = renderer(ctx, grid, render_scale="auto", budget_ms=5.0)
     assert r.scale == 1.0
     for _ in range(31):
-        r._adapt(20.0)  # 20 ms of CPU per picture against 5
+        r._adapt(20.0)  # 20 ms per picture against 5
     assert r.scale == 0.75
     r.auto_scale = False  # this picture's own cost must not move the scale here
     r.draw(screen, view_at(20.0))
@@ -361,5 +395,25 @@ def test_the_benchmark_times_every_camera_and_the_2d_view(tmp_path, capsys):
     }
     for c in cases.values():
         assert c["frames"] == 2 and 0 < c["cpu"]["mean_ms"] <= c["cpu"]["max_ms"]
+        if c["view"] == "3d":  # the stages of a picture add up to no more than its time
+            assert 0 < sum(c["stage_ms_mean"].values()) <= c["wall"]["mean_ms"] + 1e-3
     assert main(["shots", str(tmp_path), "--size", "10x10"]) == 2
     assert "--size" in capsys.readouterr().err
+
+
+@pytest.mark.slow  # three headless plays, each in its own process (~20 s on a quiet machine)
+def test_the_play_benchmark_times_the_play_loop_per_renderer(capsys):
+    from skeleton_exudyn.ui.view_bench import main
+
+    scene = os.path.join("scenes", "straight_incline.toml")
+    argv = ["play", "--scene", scene, "--duration", "0.3", "--sizes", "160x90", "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [(c["renderer"], c["size"], c["ghost"]) for c in out["cases"]] == [
+        ("gl", "160x90", False),
+        ("2d", "160x90", False),
+    ]
+    for c in out["cases"]:
+        assert c["frames"] >= 2 and c["frame_ms_mean"] > 0 and len(c["load_average"]) == 2
+    assert out["cases"][0]["submit_ms_mean"] > 0  # the 3D view's stages
+    assert main(argv[:-1] + ["--renderers", "gl", "--ghost", "missing.npz"]) == 2
