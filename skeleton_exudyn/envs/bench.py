@@ -1,13 +1,20 @@
 """Steps per second of the environment, alone and as ``gymnasium.vector.AsyncVectorEnv``.
 
-    python -m skeleton_exudyn.envs.bench [--scene NAME] [--steps N] [--procs 1 2] [--json]
+    python -m skeleton_exudyn.envs.bench [--scene NAME] [--steps N] [--rounds R] [--procs 1 2]
+        [--control-period S] [--duration S] [--json]
 
-Each measurement makes the environment(s), resets them with seeds, runs a few warm-up steps
-(compiled kernels, process start-up) and then times ``--steps`` steps of zero action per
-environment (an episode that ends is reset: the vector env's own autoreset; by hand for the
-single one). Reported: steps/s of all environments together, and for the vector envs the
-ratio to the single environment. The machine's load average is printed beside them, as the
-numbers depend on it.
+All environments are made first (one alone, one AsyncVectorEnv with shared-memory
+observations per ``--procs`` entry), reset with seeds and warmed up (compiled kernels, process
+start-up). Then, ``--rounds`` times, ``--steps`` steps of zero action per environment are timed
+on each in turn, so a round's rates are measured within seconds of each other on the same
+machine load; the reported ratio (vector rate over the single rate of the same round) is the
+median over the rounds. An episode that ends is reset (the vector env's own autoreset; by hand
+for the single one). Steps are control periods (``--control-period``, the env's default
+0.04 s); ``physics_steps_per_s`` counts the steps of dt inside them. ``--duration`` (default
+5 s) is the episodes' time limit: with zero action the unsteered sled rides the first curve's
+wall and leaves the track at about 5.5 s, and the crash is not what the rate is wanted for.
+The load average (1, 5, 15 min, as ``uptime``) is printed before and after, as the numbers
+depend on it.
 """
 
 from __future__ import annotations
@@ -15,77 +22,144 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import sys
 import time
+from functools import partial
 from typing import Any
 
 import numpy as np
 
+from skeleton_exudyn.envs.descent import CONTROL_PERIOD
+
 ENV_ID = "skeleton_exudyn.envs:Skeleton-ParkCity-v0"
 
 
-def _make(scene: str):
+def make_env(scene: str, control_period: float | None, duration: float | None):
+    """The registered env of ``scene`` through ``gymnasium.make`` (as a user makes it)."""
     import gymnasium as gym
 
-    return gym.make(ENV_ID, scene=scene)
+    return gym.make(ENV_ID, scene=scene, control_period=control_period, duration=duration)
 
 
-def single(scene: str, steps: int, warm: int = 50) -> float:
-    """Steps/s of one environment (zero action, reset when an episode ends)."""
-    env = _make(scene)
-    env.reset(seed=0)
-    a = np.zeros(2, dtype=np.float32)
-    for _ in range(warm):
-        env.step(a)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        _, _, term, trunc, _ = env.step(a)
-        if term or trunc:
-            env.reset()
-    rate = steps / (time.perf_counter() - t0)
-    env.close()
-    return rate
+class Single:
+    """One environment stepped in this process (reset by hand when an episode ends)."""
+
+    n = 1
+
+    def __init__(self, make) -> None:
+        self.env = make()
+        self.env.reset(seed=0)
+        self.action = np.zeros(2, dtype=np.float32)
+
+    def run(self, steps: int) -> float:
+        """Time ``steps`` steps; returns steps/s."""
+        env, a = self.env, self.action
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            _, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                env.reset()
+        return steps / (time.perf_counter() - t0)
+
+    def close(self) -> None:
+        self.env.close()
 
 
-def vector(scene: str, n: int, steps: int, warm: int = 50) -> float:
-    """Steps/s of ``n`` environments in AsyncVectorEnv worker processes (all together)."""
-    from functools import partial
+class Vector:
+    """``n`` environments in AsyncVectorEnv worker processes (shared-memory observations)."""
 
-    from gymnasium.vector import AsyncVectorEnv
+    def __init__(self, make, n: int) -> None:
+        from gymnasium.vector import AsyncVectorEnv
 
-    envs = AsyncVectorEnv([partial(_make, scene)] * n)
-    envs.reset(seed=list(range(n)))
-    a = np.zeros((n, 2), dtype=np.float32)
-    for _ in range(warm):
-        envs.step(a)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        envs.step(a)
-    rate = n * steps / (time.perf_counter() - t0)
-    envs.close()
-    return rate
+        self.n = n
+        self.env = AsyncVectorEnv([make] * n, shared_memory=True)
+        self.env.reset(seed=list(range(n)))
+        self.action = np.zeros((n, 2), dtype=np.float32)
+
+    def run(self, steps: int) -> float:
+        """Time ``steps`` steps of every env; returns the steps/s of all together."""
+        env, a = self.env, self.action
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            env.step(a)
+        return self.n * steps / (time.perf_counter() - t0)
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def measure(
+    scene: str,
+    steps: int,
+    rounds: int,
+    procs: list[int],
+    control_period: float | None = CONTROL_PERIOD,
+    duration: float | None = 5.0,
+    warm: int = 25,
+) -> dict[str, Any]:
+    """Median steps/s (and vector/single ratios) over ``rounds`` interleaved rounds."""
+    make = partial(make_env, scene, control_period, duration)
+    out: dict[str, Any] = {"scene": scene, "cores": os.cpu_count()}
+    out["uptime_before"] = [round(x, 2) for x in os.getloadavg()]
+    runners: dict[str, Single | Vector] = {"single": Single(make)}
+    repeat = runners["single"].env.unwrapped.repeat
+    for n in procs:
+        runners[f"vector_{n}"] = Vector(make, n)
+    try:
+        for r in runners.values():
+            r.run(warm)
+        rates: dict[str, list[float]] = {k: [] for k in runners}
+        for _ in range(rounds):
+            for k, r in runners.items():
+                rates[k].append(r.run(steps))
+    finally:
+        for r in runners.values():
+            r.close()
+    out.update(control_period=repeat * float(runners["single"].env.unwrapped.dt))
+    out.update(physics_steps=repeat, steps=steps, rounds=rounds)
+    for k, v in rates.items():
+        out[k] = round(statistics.median(v), 1)
+    for n in procs:
+        ratios = [v / s for v, s in zip(rates[f"vector_{n}"], rates["single"], strict=True)]
+        out[f"ratio_{n}"] = round(statistics.median(ratios), 3)
+        out[f"ratio_{n}_rounds"] = [round(x, 2) for x in ratios]
+    out["physics_steps_per_s"] = {k: round(out[k] * repeat) for k in runners}
+    out["uptime_after"] = [round(x, 2) for x in os.getloadavg()]
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
     """Measure and print the steps/s (one JSON object with --json)."""
     p = argparse.ArgumentParser(prog="python -m skeleton_exudyn.envs.bench")
-    p.add_argument("--scene", default="park_city_autopilot")
-    p.add_argument("--steps", type=int, default=2000)
-    p.add_argument("--procs", type=int, nargs="*", default=[1, 2])
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--scene", default="park_city_autopilot", help="scene file or shipped name")
+    p.add_argument("--steps", type=int, default=500, help="steps per env per round")
+    p.add_argument("--rounds", type=int, default=5, help="interleaved rounds (median)")
+    p.add_argument("--procs", type=int, nargs="*", default=[1, 2], help="vector env sizes")
+    p.add_argument(
+        "--control-period",
+        type=float,
+        default=CONTROL_PERIOD,
+        help=f"s per step (default {CONTROL_PERIOD}; 0 = one physics step)",
+    )
+    p.add_argument("--duration", type=float, default=5.0, help="episode time limit, s")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = p.parse_args(argv)
-    out: dict[str, Any] = {"scene": args.scene, "steps": args.steps, "cores": os.cpu_count()}
-    out["load_before"] = os.getloadavg()[0]
-    out["single"] = single(args.scene, args.steps)
-    for n in args.procs:
-        out[f"vector_{n}"] = vector(args.scene, n, args.steps)
-        out[f"vector_{n}_ratio"] = out[f"vector_{n}"] / out["single"]
-    out["load_after"] = os.getloadavg()[0]
+    if args.steps < 1 or args.rounds < 1 or any(n < 1 for n in args.procs):
+        p.error("--steps, --rounds and --procs must be >= 1")
+    cp = args.control_period if args.control_period > 0 else None
+    try:
+        out = measure(args.scene, args.steps, args.rounds, args.procs, cp, args.duration)
+    except ValueError as e:
+        p.error(str(e))
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
     if args.json:
-        print(json.dumps(out))
+        print(json.dumps(out, separators=(",", ":")))
     else:
         for k, v in out.items():
-            print(f"{k:>16s}: {v:.3f}" if isinstance(v, float) else f"{k:>16s}: {v}")
+            print(f"{k:>20s}: {v}")
     return 0
 
 

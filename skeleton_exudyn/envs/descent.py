@@ -1,16 +1,20 @@
 """The descent as a Gymnasium environment: one sled on one scene's track, either backend.
 
 The scene is wired by the run layer (:func:`skeleton_exudyn.run.session.prepare_run`: the one
-track loader and the one stepper factory); each ``step`` is one ``Stepper.step`` of the
-scene's ``dt`` followed by the run loop's stop rules
-(:func:`skeleton_exudyn.run.session.stop_after_step`), so an episode is the same physics as
-``skeleton run`` of that scene. The scene's own inputs are ignored: the agent steers.
+track loader and the one stepper factory). Each ``step`` is one control period
+(``control_period``, default :data:`CONTROL_PERIOD` = 0.04 s, 25 Hz): the action is held for
+``control_period / dt`` physics steps (``Stepper.step`` of the scene's ``dt``, unchanged), each
+followed by the run loop's stop rules (:func:`skeleton_exudyn.run.session.stop_after_step`),
+so an episode is the same physics as ``skeleton run`` of that scene. An episode that ends
+inside a period ends at that physics step. ``control_period=dt`` gives one physics step per
+``step``. The scene's own inputs are ignored: the agent steers.
 
 Action (Box [-1, 1]^2, float32): ``[M_alpha / M_alpha_max, M_HS / M_HS_max]`` of the scene's
-sled (positive M_alpha unloads contacts 1 and 4; positive M_HS yaws left), held over the step.
+sled (positive M_alpha unloads contacts 1 and 4; positive M_HS yaws left), held over the
+control period.
 
 Observation (Box, float32, :data:`OBS_NAMES`, clipped to :data:`OBS_LOW` .. :data:`OBS_HIGH`),
-relative to the track under the centre of mass:
+relative to the track under the centre of mass, at the end of the control period:
 
 * ``s`` station, m;  ``u`` lateral position, m (+ left);  ``u_dot`` its rate, m/s;
 * ``heading`` body x' against the track direction in the tangent plane, rad (+ left);
@@ -20,20 +24,25 @@ relative to the track under the centre of mass:
 * ``kappa_10``, ``kappa_30``, ``kappa_60`` signed plan curvature of the profile line 10, 30,
   60 m ahead, 1/m (+ left curve).
 
-Reward per step: ``delta_s - time_weight * dt`` (progress in m minus a time cost, so over a
-descent the return is the distance minus ``time_weight`` times the time: for a finished
-descent, faster is more), ``- wall_penalty`` for a step with the sled body on a wall, and
+Reward of a ``step``: the sum over its physics steps of ``delta_s - time_weight * dt``
+(progress in m minus a time cost, so over a descent the return is the distance minus
+``time_weight`` times the time: for a finished descent, faster is more, whatever the control
+period), ``- wall_penalty`` for each physics step with the sled body on a wall, and
 ``- stop_penalty`` once when the episode ends on a physics stop (left track, overturned,
 solver failure, non-finite).
 
 ``terminated``: the finish, a physics stop, the sled at rest or past the track's end.
-``truncated``: the scene's ``duration`` (s) reached.  ``info``: ``t`` s, ``s`` m,
-``stop_reason`` (a run log's), ``finished``, ``finish_time`` s (from the start, when finished).
+``truncated``: the scene's ``duration`` (s) reached (the last period may be shorter).
+``info`` of ``reset`` and of the episode's last ``step``: ``t`` s, ``s`` m, ``stop_reason`` (a
+run log's; None at reset), ``stop_message``, ``finished``, ``finish_time`` s (from the start,
+when finished, else None); of the other steps only ``t`` and ``s`` (kept small: the vector
+environments pickle and merge every info).
 
 Seeding: ``reset(seed=...)`` seeds ``self.np_random``; the start state is drawn from it only
 (lateral offset, speed and heading spread about the scene's start, ``start_noise`` scaling
 them; 0 starts every episode at the scene's start exactly). Render modes: None and
-``"rgb_array"`` (the play renderer, offscreen; ``metadata["render_fps"]`` = 1 / dt).
+``"rgb_array"`` (the play renderer, offscreen; ``metadata["render_fps"]`` = 1 / control
+period).
 """
 
 from __future__ import annotations
@@ -78,6 +87,14 @@ OBS_LOW = np.array(
 OBS_HIGH = np.array(
     [1e5, 10, 50, math.pi, 100, math.pi, 50, 50, 50, 50, 50, 1, 1, 1], dtype=np.float32
 )
+# control period of a step, s (25 Hz): the action repeat usual for reinforcement learning on
+# simulated bodies (Gymnasium's MuJoCo tasks hold an action for frame_skip = 5 steps of
+# 0.01 s). It is well above the bandwidth of human manual steering (crossover frequencies of
+# about 1-10 rad/s: McRuer & Jex 1967, "A review of quasi-linear pilot models"), so it does
+# not limit what an athlete's steering could do; the physics dt stays the scene's.
+CONTROL_PERIOD = 0.04
+# physics stops that cost the stop penalty (the ends of a descent that did not get down)
+PENALISED_STOPS = frozenset({"left_track", "solver_failure", "non_finite"})
 SHIPPED_SCENES = Path(__file__).resolve().parents[2] / "scenes"
 # start spread at start_noise = 1 (uniform, about the scene's start): a sled is loaded at the
 # start within a few cm of the centre, its speed at the 35 m mark varies by a few tenths of
@@ -101,12 +118,14 @@ class SkeletonDescentEnv(gym.Env):
     """A skeleton descent of ``scene`` (path, shipped name or Scene); see the module docstring.
 
     backend : "exudyn" | "reference" (default: the scene's).  dt : s (default: the scene's).
-    duration : time limit, s (default: the scene's).  start_noise : scale of the start spread
-    (:data:`START_SPREAD`).  time_weight : m/s.  wall_penalty, stop_penalty : reward units
-    (m).  render_size : (width, height) px of ``rgb_array`` frames.
+    duration : time limit, s (default: the scene's).  control_period : s a step's action is held,
+    a whole multiple of dt (default :data:`CONTROL_PERIOD`; None = dt: one physics step).
+    start_noise : scale of the start spread (:data:`START_SPREAD`).  time_weight : m/s.
+    wall_penalty, stop_penalty : reward units (m).  render_size : (width, height) px of
+    ``rgb_array`` frames.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": round(1.0 / CONTROL_PERIOD)}
 
     def __init__(
         self,
@@ -116,6 +135,7 @@ class SkeletonDescentEnv(gym.Env):
         backend: str | None = None,
         dt: float | None = None,
         duration: float | None = None,
+        control_period: float | None = CONTROL_PERIOD,
         start_noise: float = 1.0,
         time_weight: float = 10.0,
         wall_penalty: float = 0.1,
@@ -137,11 +157,13 @@ class SkeletonDescentEnv(gym.Env):
         if over:
             sc = scene_with_overrides(sc, over)
         self.scene = sc
+        self.repeat = physics_steps(control_period, float(sc.solver.dt))  # before the build
         self.setup = prepare_run(sc, progress=False)
         self.track, self.stepper = self.setup.track, self.setup.stepper
         self.dt = float(self.stepper.dt)
+        self.control_period = self.repeat * self.dt
         self.render_mode = render_mode
-        self.metadata = dict(self.metadata, render_fps=round(1.0 / self.dt))
+        self.metadata = dict(self.metadata, render_fps=round(1.0 / self.control_period))
         self.start_noise = float(start_noise)
         self.time_weight, self.wall_penalty = float(time_weight), float(wall_penalty)
         self.stop_penalty = float(stop_penalty)
@@ -149,6 +171,10 @@ class SkeletonDescentEnv(gym.Env):
         p = sc.params
         self._scale = np.array([p.m_alpha_max, p.m_hs_max], dtype=float)
         self._weight = float(p.mass) * G
+        self._time_cost = self.time_weight * self.dt
+        # the curvature of the profile line is linear between these knots (curvature_knots)
+        self._k_s, self._k_k = self.track.centerline.curvature_knots()
+        self._ahead = np.asarray(AHEAD)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
         self._view = None
@@ -179,41 +205,47 @@ class SkeletonDescentEnv(gym.Env):
         return self._observe(), self._info()
 
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """One step of dt with the action's moments held; see the module docstring."""
+        """One control period with the action's moments held; see the module docstring."""
         if self.state is None:
             raise RuntimeError("call reset() before step()")
         if self._stop is not None:
             raise RuntimeError("the episode has ended: call reset()")
         a = np.clip(np.asarray(action, dtype=float).reshape(2), -1.0, 1.0)
         self._last_action = a
-        m_alpha, m_hs = a * self._scale
-        s_before = float(self.diag.s)
-        try:
-            state, diag = self.stepper.step(float(m_alpha), float(m_hs))
-        except PhysicsError as e:
-            self._stop = (e.reason, str(e))
-            return self._observe(), -self.stop_penalty, True, False, self._info()
-        prev_speed, self._speed = self._speed, float(np.linalg.norm(state.vel))
-        self.state, self.diag = state, diag
-        sc = self.scene
-        self._stop = stop_after_step(
-            self.stepper,
-            state,
-            diag,
-            prev_speed,
-            finish_station=self.setup.finish_station,
-            max_gap=sc.stop.max_gap,
-            duration=sc.duration,
-        )
-        reward = (float(diag.s) - s_before) - self.time_weight * self.dt
-        if diag.extra.get("wall_contacts", 0.0) > 0:
-            reward -= self.wall_penalty
-        reason = self._stop[0] if self._stop is not None else None
-        truncated = reason == "time_limit"
-        terminated = reason is not None and not truncated
-        if reason in ("left_track", "solver_failure", "non_finite"):
-            reward -= self.stop_penalty
-        return self._observe(), float(reward), terminated, truncated, self._info()
+        m_alpha, m_hs = float(a[0] * self._scale[0]), float(a[1] * self._scale[1])
+        stepper, sc = self.stepper, self.scene
+        reward = 0.0
+        for _ in range(self.repeat):
+            s_before = self.diag.s
+            try:
+                state, diag = stepper.step(m_alpha, m_hs)
+            except PhysicsError as e:
+                self._stop = (e.reason, str(e))
+                reward -= self.stop_penalty
+                break
+            prev_speed, self._speed = self._speed, float(np.linalg.norm(state.vel))
+            self.state, self.diag = state, diag
+            reward += (float(diag.s) - float(s_before)) - self._time_cost
+            if diag.extra.get("wall_contacts", 0.0) > 0:
+                reward -= self.wall_penalty
+            self._stop = stop_after_step(
+                stepper,
+                state,
+                diag,
+                prev_speed,
+                finish_station=self.setup.finish_station,
+                max_gap=sc.stop.max_gap,
+                duration=sc.duration,
+            )
+            if self._stop is not None:
+                if self._stop[0] in PENALISED_STOPS:
+                    reward -= self.stop_penalty
+                break
+        if self._stop is None:
+            info = {"t": float(self.state.t), "s": float(self.diag.s)}
+            return self._observe(), reward, False, False, info
+        truncated = self._stop[0] == "time_limit"
+        return self._observe(), reward, not truncated, truncated, self._info()
 
     def render(self) -> np.ndarray | None:
         """An (H, W, 3) uint8 picture of the athlete's view ("rgb_array"), else None."""
@@ -251,7 +283,7 @@ class SkeletonDescentEnv(gym.Env):
         rot = rotation(st.quat)  # columns: body x', y', z' in N
         x_b, y_b, z_b = rot[:, 0], rot[:, 1], rot[:, 2]
         s = float(diag.s)
-        kappa = self.track.centerline.curvature(s + np.asarray(AHEAD))
+        kappa = np.interp(s + self._ahead, self._k_s, self._k_k, left=0.0, right=0.0)
         obs = np.empty(len(OBS_NAMES), dtype=np.float64)
         obs[0], obs[1] = s, float(diag.u)
         obs[2] = float(st.vel @ t_w)
@@ -276,12 +308,29 @@ class SkeletonDescentEnv(gym.Env):
         }
 
 
+def physics_steps(control_period: float | None, dt: float) -> int:
+    """Physics steps of dt (s) in a control period (s; None = dt); refused unless a whole
+    multiple of dt."""
+    if control_period is None:
+        return 1
+    n = round(control_period / dt) if math.isfinite(control_period) else 0
+    if n < 1 or abs(n * dt - control_period) > 1e-9 * max(1.0, control_period / dt):
+        raise ValueError(
+            f"control_period must be a whole multiple (>= 1) of dt = {dt:g} s, "
+            f"got {control_period!r}"
+        )
+    return n
+
+
 __all__ = [
     "AHEAD",
+    "CONTROL_PERIOD",
     "OBS_HIGH",
     "OBS_LOW",
     "OBS_NAMES",
+    "PENALISED_STOPS",
     "START_SPREAD",
     "SkeletonDescentEnv",
+    "physics_steps",
     "resolve_scene",
 ]

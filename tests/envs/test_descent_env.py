@@ -46,7 +46,7 @@ def test_registered_ids_make_the_env_with_a_scene_keyword(scenes_dir) -> None:
     frame = env.render()
     assert frame.dtype == np.uint8 and frame.shape == (320, 480, 3)
     assert frame.std() > 5  # a picture of the track, not a blank surface
-    assert env.metadata["render_fps"] == 100  # 1 / dt of the scene
+    assert env.metadata["render_fps"] == 25  # 1 / control period (0.04 s)
     assert "Skeleton-BankedCurve-v0" in gym.registry
 
 
@@ -60,7 +60,7 @@ def _rollout(env, seed, actions):
 
 
 def test_same_seed_same_episode_other_seed_other_start(env) -> None:
-    actions = np.random.default_rng(0).uniform(-1, 1, (20, 2)).astype(np.float32)
+    actions = np.random.default_rng(0).uniform(-1, 1, (10, 2)).astype(np.float32)  # 0.4 s
     a = _rollout(env, 7, actions)
     b = _rollout(env, 7, actions)
     c = _rollout(env, 8, actions)
@@ -81,7 +81,9 @@ def test_no_start_noise_starts_at_the_scene_start(scenes_dir) -> None:
 def test_observation_on_the_straight_incline(scenes_dir) -> None:
     # sliding straight down a straight incline: the loads sum to cos(slope) of the weight,
     # no heading error, yaw rate, roll or curvature ahead
-    env = SkeletonDescentEnv(scenes_dir / "straight_incline.toml", duration=0.2, start_noise=0.0)
+    env = SkeletonDescentEnv(
+        scenes_dir / "straight_incline.toml", duration=0.2, start_noise=0.0, control_period=None
+    )
     obs, _ = env.reset(seed=0)
     for _ in range(10):
         obs, *_ = env.step(np.zeros(2, dtype=np.float32))
@@ -105,7 +107,9 @@ def test_return_is_progress_minus_time_cost_and_time_limit_truncates(scenes_dir)
         steps += 1
         if term or trunc:
             break
-    assert trunc and not term and info["stop_reason"] == "time_limit" and steps == 50
+    # 0.5 s in periods of 0.04 s: 12 whole periods and a last one of 2 physics steps
+    assert trunc and not term and info["stop_reason"] == "time_limit" and steps == 13
+    assert info["t"] == pytest.approx(0.5)
     assert total == pytest.approx((info["s"] - s0) - 4.0 * info["t"], rel=1e-9, abs=1e-9)
     with pytest.raises(RuntimeError, match="reset"):
         env.step(np.zeros(2, dtype=np.float32))
@@ -131,12 +135,43 @@ def test_actions_are_the_scaled_steering_moments(env, monkeypatch) -> None:
     monkeypatch.setattr(env.stepper, "step", lambda a, h: seen.append((a, h)) or step(a, h))
     env.step(np.array([0.5, -2.0], dtype=np.float32))  # out of range: clipped
     p = env.scene.params
-    assert seen == [(0.5 * p.m_alpha_max, -1.0 * p.m_hs_max)]
+    assert seen == [(0.5 * p.m_alpha_max, -1.0 * p.m_hs_max)] * env.repeat  # held: 0.04 s
+
+
+def test_a_control_period_is_its_physics_steps_with_the_action_held(scenes_dir) -> None:
+    # one step of 0.04 s is exactly four steps of dt with the same action: same states, the
+    # rewards summed; the episode ends inside a period at the same physics step
+    kw = {"duration": 0.3, "start_noise": 1.0}
+    slow = SkeletonDescentEnv(scenes_dir / "banked_curve.toml", control_period=0.04, **kw)
+    fine = SkeletonDescentEnv(scenes_dir / "banked_curve.toml", control_period=None, **kw)
+    assert (slow.repeat, fine.repeat, slow.control_period) == (4, 1, pytest.approx(0.04))
+    slow.reset(seed=4)
+    fine.reset(seed=4)
+    actions = np.random.default_rng(1).uniform(-1, 1, (8, 2)).astype(np.float32)
+    for a in actions:
+        obs, r, term, trunc, info = slow.step(a)
+        total = 0.0
+        for _ in range(4):
+            obs_f, r_f, term_f, trunc_f, info_f = fine.step(a)
+            total += r_f
+            if term_f or trunc_f:
+                break
+        np.testing.assert_array_equal(obs, obs_f)
+        assert r == pytest.approx(total, rel=1e-12, abs=1e-12)
+        assert (term, trunc, info["t"]) == (term_f, trunc_f, info_f["t"])
+        if trunc:
+            break
+        assert set(info) == {"t", "s"}  # mid-episode info: time and station only
+    assert trunc and info["stop_reason"] == "time_limit" and info["t"] == pytest.approx(0.3)
+    assert info["finished"] is False and info["finish_time"] is None
 
 
 def test_bad_arguments_are_refused(scenes_dir, tmp_path) -> None:
     with pytest.raises(ValueError, match="render_mode"):
         SkeletonDescentEnv(scenes_dir / "banked_curve.toml", render_mode="human")
+    for bad in (0.015, 0.0, -0.04, float("nan")):
+        with pytest.raises(ValueError, match="control_period"):
+            SkeletonDescentEnv(scenes_dir / "banked_curve.toml", control_period=bad)
     with pytest.raises(ValueError, match="start_noise"):
         SkeletonDescentEnv(scenes_dir / "banked_curve.toml", start_noise=-1.0)
     with pytest.raises(SceneError):
