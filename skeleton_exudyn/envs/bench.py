@@ -14,7 +14,10 @@ for the single one). Steps are control periods (``--control-period``, the env's 
 5 s) is the episodes' time limit: with zero action the unsteered sled rides the first curve's
 wall and leaves the track at about 5.5 s, and the crash is not what the rate is wanted for.
 The load average (1, 5, 15 min, as ``uptime``) is printed before and after, as the numbers
-depend on it.
+depend on it. ``cpu_ms_per_step`` is the CPU time of all the processes involved (this one and
+the vector env's workers, from ``/proc`` on Linux; None elsewhere) per environment step: on a
+loaded machine the wall-clock ratio measures how long the scheduler keeps a worker waiting
+after each hand-over, and the CPU time shows what a step costs on its own.
 """
 
 from __future__ import annotations
@@ -42,10 +45,24 @@ def make_env(scene: str, control_period: float | None, duration: float | None):
     return gym.make(ENV_ID, scene=scene, control_period=control_period, duration=duration)
 
 
+def cpu_seconds(pids: list[int]) -> float | None:
+    """CPU time (user + system, s) of this process and the processes ``pids`` (Linux)."""
+    total = time.process_time()
+    tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+    for pid in pids:
+        try:
+            fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+        except OSError:
+            return None
+        total += (int(fields[11]) + int(fields[12])) / tick  # utime, stime
+    return total
+
+
 class Single:
     """One environment stepped in this process (reset by hand when an episode ends)."""
 
     n = 1
+    pids: list[int] = []
 
     def __init__(self, make) -> None:
         self.env = make()
@@ -74,6 +91,7 @@ class Vector:
 
         self.n = n
         self.env = AsyncVectorEnv([make] * n, shared_memory=True)
+        self.pids = [p.pid for p in self.env.processes]
         self.env.reset(seed=list(range(n)))
         self.action = np.zeros((n, 2), dtype=np.float32)
 
@@ -110,9 +128,16 @@ def measure(
         for r in runners.values():
             r.run(warm)
         rates: dict[str, list[float]] = {k: [] for k in runners}
+        cpu: dict[str, float | None] = dict.fromkeys(runners, 0.0)
         for _ in range(rounds):
             for k, r in runners.items():
+                c0 = cpu_seconds(r.pids)
                 rates[k].append(r.run(steps))
+                c1 = cpu_seconds(r.pids)
+                if cpu[k] is None or c0 is None or c1 is None:
+                    cpu[k] = None
+                else:
+                    cpu[k] += (c1 - c0) / (r.n * steps * rounds)
     finally:
         for r in runners.values():
             r.close()
@@ -125,6 +150,7 @@ def measure(
         out[f"ratio_{n}"] = round(statistics.median(ratios), 3)
         out[f"ratio_{n}_rounds"] = [round(x, 2) for x in ratios]
     out["physics_steps_per_s"] = {k: round(out[k] * repeat) for k in runners}
+    out["cpu_ms_per_step"] = {k: None if v is None else round(1e3 * v, 3) for k, v in cpu.items()}
     out["uptime_after"] = [round(x, 2) for x in os.getloadavg()]
     return out
 

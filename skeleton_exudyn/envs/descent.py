@@ -35,7 +35,8 @@ solver failure, non-finite).
 ``truncated``: the scene's ``duration`` (s) reached (the last period may be shorter).
 ``info`` of ``reset`` and of the episode's last ``step``: ``t`` s, ``s`` m, ``stop_reason`` (a
 run log's; None at reset), ``stop_message``, ``finished``, ``finish_time`` s (from the start,
-when finished, else None); of the other steps only ``t`` and ``s`` (kept small: the vector
+when finished, else None: the finish line's crossing interpolated in the step, as a run's
+``finish`` split); of the other steps only ``t`` and ``s`` (kept small: the vector
 environments pickle and merge every info).
 
 Seeding: ``reset(seed=...)`` seeds ``self.np_random``; the start state is drawn from it only
@@ -59,6 +60,7 @@ from gymnasium import spaces
 from skeleton_exudyn.core.errors import PhysicsError
 from skeleton_exudyn.core.params import G
 from skeleton_exudyn.model.kinematics import rotation
+from skeleton_exudyn.run.results import at_stations
 from skeleton_exudyn.run.scene import Scene, load_scene, scene_with_overrides
 from skeleton_exudyn.run.session import prepare_run, stop_after_step
 
@@ -161,6 +163,7 @@ class SkeletonDescentEnv(gym.Env):
         self.setup = prepare_run(sc, progress=False)
         self.track, self.stepper = self.setup.track, self.setup.stepper
         self.dt = float(self.stepper.dt)
+        self.finish_station = self.setup.finish_station  # m, where an episode finishes
         self.control_period = self.repeat * self.dt
         self.render_mode = render_mode
         self.metadata = dict(self.metadata, render_fps=round(1.0 / self.control_period))
@@ -180,6 +183,7 @@ class SkeletonDescentEnv(gym.Env):
         self._view = None
         self.state = self.diag = None
         self._stop: tuple[str, str] | None = None
+        self._finish_time: float | None = None
         self._last_action = np.zeros(2)
 
     # -- gymnasium API ------------------------------------------------------------------
@@ -201,6 +205,7 @@ class SkeletonDescentEnv(gym.Env):
         self._s0 = float(self.diag.s)
         self._speed = float(np.linalg.norm(self.state.vel))
         self._stop = None
+        self._finish_time = None
         self._last_action = np.zeros(2)
         return self._observe(), self._info()
 
@@ -216,7 +221,7 @@ class SkeletonDescentEnv(gym.Env):
         stepper, sc = self.stepper, self.scene
         reward = 0.0
         for _ in range(self.repeat):
-            s_before = self.diag.s
+            s_before, t_before = self.diag.s, self.state.t
             try:
                 state, diag = stepper.step(m_alpha, m_hs)
             except PhysicsError as e:
@@ -233,13 +238,17 @@ class SkeletonDescentEnv(gym.Env):
                 state,
                 diag,
                 prev_speed,
-                finish_station=self.setup.finish_station,
+                finish_station=self.finish_station,
                 max_gap=sc.stop.max_gap,
                 duration=sc.duration,
             )
             if self._stop is not None:
                 if self._stop[0] in PENALISED_STOPS:
                     reward -= self.stop_penalty
+                elif self._stop[0] == "finish":
+                    ts, ss = np.array([t_before, state.t]), np.array([s_before, diag.s])
+                    at = at_stations(ts, ss, [self.finish_station])
+                    self._finish_time = float(at[0])
                 break
         if self._stop is None:
             info = {"t": float(self.state.t), "s": float(self.diag.s)}
@@ -304,7 +313,7 @@ class SkeletonDescentEnv(gym.Env):
             "stop_reason": reason,
             "stop_message": self._stop[1] if self._stop is not None else "",
             "finished": finished,
-            "finish_time": float(self.state.t) if finished else None,
+            "finish_time": self._finish_time if finished else None,
         }
 
 

@@ -1,7 +1,7 @@
 """A baseline learning example on the environment (not part of the tests; minutes of CPU).
 
-    python -m skeleton_exudyn.envs.learn_example [--env Skeleton-BankedCurve-v0]
-        [--iterations 20] [--directions 4] [--line BEST_LINE.csv] [--ppo STEPS]
+    python -m skeleton_exudyn.envs.learn_example [--env Skeleton-ParkCity-v0]
+        [--iterations 15] [--directions 4] [--line BEST_LINE.csv] [--ppo STEPS]
 
 Trains a linear policy a = clip(M (obs - mean) / std) with augmented random search (ARS V1-t,
 Mania, Guy and Recht 2018, "Simple random search of static linear policies is competitive
@@ -12,7 +12,8 @@ optional extra, not a dependency of the product) it trains PPO for that many ste
 
 At the end it prints the trained policy's finish time on one deterministic episode beside
 the default autopilot's (``skeleton run`` of the same scene) and, with ``--line``, the
-autopilot following that line (e.g. ``skeleton optimize``'s ``best_line.csv``).
+autopilot following that line (e.g. ``skeleton optimize``'s ``best_line.csv``), and what the
+training cost: episodes, environment steps (control periods), wall and CPU time.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import argparse
 import json
 import sys
 import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -30,13 +32,17 @@ import numpy as np
 
 from skeleton_exudyn.envs.descent import OBS_NAMES
 
+COUNT = {"episodes": 0, "steps": 0}  # what the training used
+
 
 def episode(env, policy, seed: int = 0) -> tuple[float, dict[str, Any]]:
     """Return and last info of one episode of ``policy(obs) -> action``."""
     obs, info = env.reset(seed=seed)
     total, done = 0.0, False
+    COUNT["episodes"] += 1
     while not done:
         obs, r, term, trunc, info = env.step(policy(obs))
+        COUNT["steps"] += 1
         total += r
         done = term or trunc
     return total, info
@@ -111,9 +117,9 @@ def reference_times(scene, line: str | None) -> dict[str, float | None]:
 def main(argv: list[str] | None = None) -> int:
     """Train, then print the finish times (one JSON object on stdout)."""
     p = argparse.ArgumentParser(prog="python -m skeleton_exudyn.envs.learn_example")
-    p.add_argument("--env", default="Skeleton-BankedCurve-v0")
+    p.add_argument("--env", default="Skeleton-ParkCity-v0")
     p.add_argument("--scene", help="scene file (default: the env id's)")
-    p.add_argument("--iterations", type=int, default=20)
+    p.add_argument("--iterations", type=int, default=15)
     p.add_argument("--directions", type=int, default=4)
     p.add_argument("--step", type=float, default=0.02)
     p.add_argument("--noise", type=float, default=0.03)
@@ -125,10 +131,17 @@ def main(argv: list[str] | None = None) -> int:
         kw["scene"] = args.scene
     env = gym.make(f"skeleton_exudyn.envs:{args.env}", **kw)
     rng = np.random.default_rng(0)
+    wall, cpu = time.perf_counter(), time.process_time()
     if args.ppo:
         policy = ppo(env, args.ppo)
     else:
         policy = ars(env, args.iterations, args.directions, args.step, args.noise, rng)
+    train = {  # PPO steps the env itself: its count is the budget it was given
+        "train_episodes": None if args.ppo else COUNT["episodes"],
+        "train_env_steps": args.ppo if args.ppo else COUNT["steps"],
+        "train_wall_s": round(time.perf_counter() - wall, 1),
+        "train_cpu_s": round(time.process_time() - cpu, 1),
+    }
     _, info = episode(env, policy)
     result = {
         "env": args.env,
@@ -137,6 +150,8 @@ def main(argv: list[str] | None = None) -> int:
         "finish_time": info["finish_time"],
         "stop_reason": info["stop_reason"],
         "final_s": info["s"],
+        "control_period": env.unwrapped.control_period,
+        **train,
         **{f"{k}_time": v for k, v in reference_times(env.unwrapped.scene, args.line).items()},
     }
     print(json.dumps(result))

@@ -166,6 +166,27 @@ def test_a_control_period_is_its_physics_steps_with_the_action_held(scenes_dir) 
     assert info["finished"] is False and info["finish_time"] is None
 
 
+def test_the_finish_terminates_with_the_interpolated_crossing_time(scenes_dir) -> None:
+    # one physics step per env step, so the steps around the crossing are both seen
+    env = SkeletonDescentEnv(
+        scenes_dir / "straight_incline.toml", duration=1.0, start_noise=0, control_period=None
+    )
+    _, info = env.reset(seed=0)
+    finish = info["s"] + 0.503  # a finish line crossed inside a step
+    env.finish_station = finish
+    prev = info
+    while True:
+        _, _, term, trunc, info = env.step(np.zeros(2, dtype=np.float32))
+        if term or trunc:
+            break
+        prev = info
+    assert term and not trunc and info["finished"] and info["stop_reason"] == "finish"
+    assert prev["s"] < finish <= info["s"]
+    frac = (finish - prev["s"]) / (info["s"] - prev["s"])
+    assert info["finish_time"] == pytest.approx(prev["t"] + frac * env.dt, rel=1e-12)
+    assert prev["t"] < info["finish_time"] <= info["t"]
+
+
 def test_bad_arguments_are_refused(scenes_dir, tmp_path) -> None:
     with pytest.raises(ValueError, match="render_mode"):
         SkeletonDescentEnv(scenes_dir / "banked_curve.toml", render_mode="human")
