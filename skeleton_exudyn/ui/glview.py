@@ -487,8 +487,9 @@ class GLRenderer:
                 index_buffer=self._track_ibo,
                 index_element_size=4,
             )
-        self._track_vbo.write(verts)
-        self._track_ibo.write(tris)
+        if n:  # nothing in sight (e.g. a camera facing the sky): nothing to write
+            self._track_vbo.write(verts)
+            self._track_ibo.write(tris)
         return n
 
     def _draw_sled(self, vp: np.ndarray, pos: np.ndarray, quat: np.ndarray, tint) -> None:
@@ -527,7 +528,8 @@ class GLRenderer:
         # which turns the mesh's counter-clockwise winding clockwise)
         gl.front_face = "cw"
         gl.enable(mgl.CULL_FACE)
-        self._track_vao.render(vertices=3 * n)
+        if n:
+            self._track_vao.render(vertices=3 * n)
         gl.disable(mgl.CULL_FACE)
         self.triangles_drawn = n
         s = self._sign

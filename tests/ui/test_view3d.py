@@ -273,6 +273,17 @@ def test_the_frustum_test_keeps_what_the_camera_sees_and_no_more():
     assert cam.sees(centres[3:4], [1.5])[0]  # a wider sphere reaches over the edge
 
 
+def test_a_camera_that_sees_no_section_draws_no_track(ctx, grid):
+    r = renderer(ctx, grid)  # a fresh renderer: no track buffers yet
+    up = Camera(
+        np.array([80.0, 0.0, 50.0]), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0, 0]), 60.0, SIZE
+    )
+    local = r._local(up)
+    verts, tris = r.geometry.window(80.0, camera=local)
+    assert len(tris) == 0 and len(verts) == 0
+    assert r._upload_window(80.0, local) == 0
+
+
 def test_culled_sections_change_no_pixel(ctx, grid):
     """Drawing only the sections the camera sees gives the same picture as drawing all of
     them, with fewer triangles."""
