@@ -32,10 +32,26 @@ def add_track_parser(sub) -> None:
     m = tsub.add_parser("import", help="fit a track spec to an alignment CSV or a point cloud")
     m.add_argument(
         "kind",
-        choices=("alignment", "cloud"),
-        help="what the input is: a surveyed alignment CSV or a point cloud",
+        choices=("alignment", "cloud", "descents"),
+        help="what the input is: a surveyed alignment CSV, a point cloud or recorded descents",
     )
-    m.add_argument("input", nargs="+", help="alignment CSV, or point cloud (.ply .las .laz .xyz)")
+    m.add_argument(
+        "input",
+        nargs="+",
+        help="alignment CSV, point cloud (.ply .las .laz .xyz), or descent CSVs (IMU records)",
+    )
+    m.add_argument("--timing", help="descents: the timing CSV (descent,point,station,time)")
+    m.add_argument(
+        "--start-elevation", type=float, help="descents: known elevation at the first timing point"
+    )
+    m.add_argument(
+        "--finish-elevation", type=float, help="descents: known elevation at the last timing point"
+    )
+    m.add_argument(
+        "--length",
+        type=float,
+        help="descents: known length from the first to the last timing point",
+    )
     m.add_argument("--out", required=True, help="track spec (TOML) to write")
     m.add_argument("--name", help="track name (default: the spec file's stem)")
     m.add_argument("--start", type=float, help="start station, m (default 35 when on the line)")
@@ -46,7 +62,12 @@ def add_track_parser(sub) -> None:
     m.set_defaults(func=cmd_import)
     x = tsub.add_parser("example", help="write example data sampled from a shipped track")
     x.add_argument("track", help="shipped track name or spec path (the truth)")
-    x.add_argument("kind", choices=("alignment", "cloud"), help="which kind of data to sample")
+    x.add_argument(
+        "kind",
+        choices=("alignment", "cloud", "descents"),
+        help="which kind of data to sample (descents: simulated runs with a BMI088 IMU)",
+    )
+    x.add_argument("--descents", type=int, default=3, help="descents: how many (default 3)")
     x.add_argument("--out", required=True, help="folder for the data")
     x.add_argument("--points", type=int, default=2_000_000, help="cloud points (default 2e6)")
     x.add_argument(

@@ -28,6 +28,7 @@ from skeleton_exudyn.cli.runs import add_runs_parser
 from skeleton_exudyn.cli.sensors import add_parser as add_sensors_parser
 from skeleton_exudyn.cli.sweep import add_parsers as add_sweep_parsers
 from track_builder.cli import add_track_parser
+from track_builder.importers.commands import register_example
 
 # the subcommands in the order of ``skeleton --help``
 SUBCOMMANDS = (
@@ -48,6 +49,15 @@ SUBCOMMANDS = (
     add_sensors_parser,
     add_cache_parser,
 )
+
+
+def _example_descents(args, spec):  # the simulator's example data (track example descents)
+    from skeleton_exudyn.studies.descent_imu import make_example
+
+    return make_example(args, spec)
+
+
+register_example("descents", _example_descents)
 
 
 def build_parser() -> argparse.ArgumentParser:

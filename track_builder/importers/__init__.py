@@ -1,4 +1,5 @@
-"""Importers: track specs from a team's data (a surveyed alignment, a scan's point cloud).
+"""Importers: track specs from a team's data (a surveyed alignment, a scan's point cloud,
+recorded descents of an instrumented sled).
 
 Each importer fits the builder's own parts (straights, clothoids, arcs, the elevation
 table, curve sections) to the data and writes an ordinary spec TOML whose ``[source]`` table
@@ -77,4 +78,129 @@ def import_alignment(
         )
     rep.update({"spec": str(out), "name": name, "source": "alignment", "input": str(path)})
     rep["design_speeds"] = [c["design_speed"] for c in fit["curves"]]
+    return rep
+
+
+def import_descents(
+    paths: list[str | Path],
+    out: str | Path,
+    *,
+    timing: str | Path,
+    name: str | None = None,
+    start: float | None = None,
+    finish: float | None = None,
+    start_elevation: float | None = None,
+    finish_elevation: float | None = None,
+    length: float | None = None,
+    preview: str | Path | None = None,
+    force: bool = False,
+) -> dict:
+    """Estimate a track from recorded descents (IMU CSVs + the timing CSV, see
+    :mod:`track_builder.importers.descents`) and write the spec to ``out`` with the fused
+    estimates beside it (``<out stem>_estimates.csv``), both or neither; returns the report."""
+    import re
+
+    from ..files import Staging
+    from .descents import estimates_text, fit_descents
+    from .specwrite import checked_text
+
+    out = Path(out)
+    fit = fit_descents(
+        paths,
+        timing,
+        start_elevation=start_elevation,
+        finish_elevation=finish_elevation,
+        length=length,
+    )
+    plan, rep, fused = fit["plan"], fit["report"], fit["fused"]
+    est_path = out.with_name(out.stem + "_estimates.csv")
+    ds = fit["descents"]
+    source = {
+        "kind": "descents",
+        "files": [d.file for d in ds],
+        "sha256": [d.sha256 for d in ds],
+        "timing": Path(timing).name,
+        "estimates": est_path.name,
+        "plan": "fused descents (IMU + timing, RTS smoother) fitted as straights, clothoids "
+        "and arcs (track_builder.importers.descents, linefit)",
+        "elevation": (
+            "integrated pitch, "
+            + (
+                f"anchored to the known elevations {start_elevation:g} / {finish_elevation:g} m"
+                if start_elevation is not None and finish_elevation is not None
+                else (
+                    f"anchored to the known start elevation {start_elevation:g} m"
+                    if start_elevation is not None
+                    else "relative: 0 at the first timing point (no known elevations)"
+                )
+            )
+        ),
+        "frame": "the first descent's start heading is the x axis",
+        "plan_residual_rms_m": rep["plan_residual_rms"],
+        "elevation_residual_rms_m": rep["elevation_residual_rms"],
+        "plan_sigma_rms_m": rep["plan_sigma_rms"],
+        "elevation_sigma_rms_m": rep["elevation_sigma_rms"],
+        "speed_sigma_rms_m_s": rep["speed_sigma_rms"],
+        "curves": [
+            f"C{k + 1}: design_speed {c['design_speed']:.2f} m/s from {c['design_speed_from']}; "
+            f"wall_height {c['wall_height']:.2f} m from {c['wall_height_from']}"
+            for k, c in enumerate(fit["curves"])
+        ],
+    }
+    name = name or out.stem
+    s_end = plan.station0 + plan.length
+    marks = [(p, s) for p, s in fit["marks"] if plan.station0 <= s <= s_end]
+    if finish is None:
+        finish = min(fit["marks"][-1][1], s_end)
+    if start is None:
+        start = max(fit["marks"][0][1], plan.station0)
+    spec = spec_dict(
+        name, plan, fit["table"], fit["curves"], start=start, finish=finish, source=source
+    )
+    spec["timing"] = [
+        {"name": p, "station": s} for p, s in marks if not re.fullmatch(r"C\d+ (in|out)", p)
+    ]
+    header = (
+        f"Track {name}: estimated from {len(ds)} recorded descents "
+        f"(skeleton track import descents).\nFused line: plan sigma "
+        f"{rep['plan_sigma_rms'] * 100:.0f} cm RMS, elevation sigma "
+        f"{rep['elevation_sigma_rms'] * 100:.0f} cm RMS; estimates along the track in "
+        f"{est_path.name}; see [source]."
+    )
+    text, written = checked_text(spec, out, header)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with Staging(force=force) as stage:
+        stage.open(out, text=True).write(text)
+        stage.open(est_path, text=True).write(estimates_text(fused))
+        stage.commit()
+    rep = dict(rep)
+    if preview:
+        from ..centerline import CenterLine
+        from .preview import write_fit_preview
+
+        g, p = fit["extended"]
+        line = CenterLine(written)
+        rep["preview"] = str(
+            write_fit_preview(
+                line,
+                preview,
+                xy=p[:, :2],
+                station=plan.stations,
+                plan_residual=np.linalg.norm(plan.residuals, axis=1),
+                z_residual=fit["rz"],
+                title=f"{name} (from {len(ds)} descents)",
+                force=force,
+            )
+        )
+    rep.update(
+        {
+            "spec": str(out),
+            "estimates": str(est_path),
+            "name": name,
+            "source": "descents",
+            "input": [str(p) for p in paths],
+        }
+    )
+    rep["design_speeds"] = [c["design_speed"] for c in fit["curves"]]
+    rep["sled_height_max"] = [c["sled_height_max"] for c in fit["curves"]]
     return rep

@@ -185,11 +185,18 @@ def read_alignment(path: str | Path) -> Alignment:
 
 
 def fit_elevation(
-    s: np.ndarray, z: np.ndarray, s0: float, s1: float, spacing: float = KNOT_SPACING
+    s: np.ndarray,
+    z: np.ndarray,
+    s0: float,
+    s1: float,
+    spacing: float = KNOT_SPACING,
+    *,
+    robust: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Elevation table (stations, elevations) on [s0, s1], linear between rows ``spacing``
     m apart, least-squares fitted to (s, z) with points beyond 4 robust sigmas left out of a
-    second pass; and the residuals z - table(s), m."""
+    second pass (``robust``; off for an already smooth line); and the residuals
+    z - table(s), m."""
     n = max(int(math.ceil((s1 - s0) / spacing)), 1)
     knots = np.linspace(s0, s1, n + 1)
     # every interval needs points (Schoenberg-Whitney): merge empty ones
@@ -198,7 +205,7 @@ def fit_elevation(
     order = np.argsort(s)
     s, z = s[order], z[order]
     keep = (s >= s0) & (s <= s1)
-    for _ in range(2):
+    for _ in range(2 if robust else 1):
         t = np.concatenate([[knots[0]], knots, [knots[-1]]])
         spl = make_lsq_spline(s[keep], z[keep], t, k=1)
         r = z - spl(np.clip(s, s0, s1))

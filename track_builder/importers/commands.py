@@ -31,6 +31,8 @@ def _peak_mb() -> float:
 def cmd_import(args: argparse.Namespace) -> int:
     """Fit a track spec to an alignment CSV or a point cloud and write it to --out."""
     t0 = time.perf_counter()
+    if args.kind == "descents":
+        return _import_descents(args, t0)
     if len(args.input) != 1:
         raise TrackSpecError(
             "(command line)", "INPUT", f"one {args.kind} file", f"{len(args.input)} files"
@@ -74,6 +76,60 @@ def cmd_import(args: argparse.Namespace) -> int:
     return 0
 
 
+def _import_descents(args: argparse.Namespace, t0: float) -> int:
+    from ..files import check_target
+    from . import import_descents
+
+    if not getattr(args, "timing", None):
+        raise TrackSpecError("(command line)", "--timing", "the timing CSV of the descents")
+    force = getattr(args, "force", False)
+    out = Path(args.out)
+    check_target(out, force=force, what="track spec")
+    check_target(out.with_name(out.stem + "_estimates.csv"), force=force, what="estimates")
+    if args.preview:
+        check_target(args.preview, force=force, what="preview")
+    rep = import_descents(
+        args.input,
+        out,
+        timing=args.timing,
+        name=args.name,
+        start=args.start,
+        finish=args.finish,
+        start_elevation=args.start_elevation,
+        finish_elevation=args.finish_elevation,
+        length=args.length,
+        preview=args.preview,
+        force=force,
+    )
+    rep["seconds"] = time.perf_counter() - t0
+    rep["peak_memory_mb"] = _peak_mb()
+    lines = [
+        f"imported {rep['descents']} descents -> {args.out}: {rep['length']:.1f} m, "
+        f"{rep['curves']} curves in {rep['seconds']:.1f} s "
+        f"(peak memory {rep['peak_memory_mb']:.0f} MB)",
+        f"  fused line: plan sigma {rep['plan_sigma_rms'] * 100:.0f} cm RMS, elevation sigma "
+        f"{rep['elevation_sigma_rms'] * 100:.0f} cm RMS, speed sigma "
+        f"{rep['speed_sigma_rms']:.2f} m/s RMS; fit residual plan "
+        f"{rep['plan_residual_rms'] * 100:.1f} cm RMS",
+        f"  estimates along the track -> {rep['estimates']}",
+    ]
+    if rep.get("preview"):
+        lines.append(f"  preview -> {rep['preview']}")
+    lines.append(f"  build it: skeleton track build {args.out} --export mesh.ply")
+    _emit(args, rep, lines)
+    return 0
+
+
+# makers of example data that need more than the track builder (``descents``: simulated
+# runs), registered by the package that has them: kind -> function(args, spec) -> dict
+EXAMPLE_MAKERS: dict = {}
+
+
+def register_example(kind: str, maker) -> None:
+    """Register the maker of ``skeleton track example TRACK kind`` data."""
+    EXAMPLE_MAKERS[kind] = maker
+
+
 def cmd_example(args: argparse.Namespace) -> int:
     """Write example data sampled from a shipped track (with noise) and say how to import it."""
     from ..centerline import CenterLine
@@ -86,6 +142,17 @@ def cmd_example(args: argparse.Namespace) -> int:
     out = Path(args.out)
     name = spec.name
     force = getattr(args, "force", False)
+    if args.kind == "descents":
+        maker = EXAMPLE_MAKERS.get("descents")
+        if maker is None:
+            raise TrackSpecError(
+                "(command line)", "kind", "alignment or cloud (descents need the simulator)"
+            )
+        d = maker(args, spec)
+        _emit(
+            args, d, [f"descents of {name} ({d['imu']}) -> {args.out}", f"  import: {d['command']}"]
+        )
+        return 0
     if args.kind == "alignment":
         path = out / f"{name}_alignment.csv"
         check_target(path, force=force, what="alignment CSV")

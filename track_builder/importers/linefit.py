@@ -125,8 +125,11 @@ def smoothed_curvature(s: np.ndarray, xy: np.ndarray, ds: float = 0.5) -> tuple:
     return su, th, k
 
 
-def initial_segments(s: np.ndarray, xy: np.ndarray) -> tuple[float, list[float], list[PlanCurve]]:
-    """Initial heading (rad), straights (m) and curves from the thresholded curvature."""
+def initial_segments(
+    s: np.ndarray, xy: np.ndarray, merge_gap: float = 0.0
+) -> tuple[float, list[float], list[PlanCurve]]:
+    """Initial heading (rad), straights (m) and curves from the thresholded curvature; runs
+    of one sign less than ``merge_gap`` m apart are one curve."""
     su, th, k = smoothed_curvature(s, xy)
     ds = su[1] - su[0]
     sign = np.where(k > CURVE_KAPPA, 1, np.where(k < -CURVE_KAPPA, -1, 0))
@@ -139,6 +142,8 @@ def initial_segments(s: np.ndarray, xy: np.ndarray) -> tuple[float, list[float],
         i = j
         while j < len(sign) and sign[j] == sign[i]:
             j += 1
+        if runs and np.sign(runs[-1][2]) == sign[i] and (i - runs[-1][1]) * ds < merge_gap:
+            i = runs.pop()[0]
         turn = float(np.sum(k[i:j]) * ds)
         if abs(turn) >= MIN_TURN:
             runs.append((i, j, turn))
@@ -174,16 +179,23 @@ def _pack(origin, heading0, straights, curves) -> np.ndarray:
 
 
 def fit_plan(
-    s: np.ndarray, xy: np.ndarray, *, noise: float = 0.02, passes: int = 3, max_nfev: int = 60
+    s: np.ndarray,
+    xy: np.ndarray,
+    *,
+    noise: float = 0.02,
+    passes: int = 3,
+    max_nfev: int = 60,
+    merge_gap: float = 0.0,
 ) -> PlanFit:
     """Fit straights, clothoids and arcs to points xy (n, 2), m, at stations s (n,), m.
 
-    ``noise`` (m) is the scale of the soft-L1 loss (points farther off count less).
+    ``noise`` (m) is the scale of the soft-L1 loss (points farther off count less);
+    ``merge_gap`` (m): curving runs of one sign closer than this start as one curve.
     """
     s = np.asarray(s, dtype=float)
     xy = np.asarray(xy, dtype=float)
     station0 = float(s[0])
-    heading0, straights, curves = initial_segments(s, xy)
+    heading0, straights, curves = initial_segments(s, xy, merge_gap)
     n = len(curves)
     # initial origin: the first point, shifted back so the model starts at station0
     p0 = _pack((xy[0, 0], xy[0, 1]), heading0, straights, curves)

@@ -126,9 +126,16 @@ def write_spec(spec: dict, out: str | Path, header: str = "", *, force: bool = F
     """Write the spec TOML to ``out`` once its text parses as a track spec; returns it. An
     existing ``out`` is refused (OutputExistsError naming it) unless ``force``."""
     out = Path(out)
-    text = toml_text(spec, header)
-    data = loads_toml(text, out.name, TrackSpecError)
-    parsed = parse_spec(data, out.name, base_dir=out.parent)
+    text, parsed = checked_text(spec, out, header)
     out.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(out, text, force=force, what="track spec")
     return parsed
+
+
+def checked_text(spec: dict, out: str | Path, header: str = "") -> tuple[str, TrackSpec]:
+    """The spec's TOML text and the spec it parses to (every check of a hand-written spec,
+    as if read from ``out``); nothing is written."""
+    out = Path(out)
+    text = toml_text(spec, header)
+    data = loads_toml(text, out.name, TrackSpecError)
+    return text, parse_spec(data, out.name, base_dir=out.parent)
