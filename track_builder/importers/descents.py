@@ -22,9 +22,10 @@ One timing CSV (``--timing``) for all descents::
     run1,I1,185.0,9.118,
     run1,Finish,1335.0,51.204,33.41
 
-``descent`` the stem of a descent CSV's file name, ``point`` the timing point's name,
-``station`` its station (plan arc length along the profile line, m; the same for a point in
-every descent), ``time`` when the sled passed it on that descent's clock, s; ``speed``
+``descent`` the stem of a descent CSV's file name (rows of descents not imported are
+skipped), ``point`` the timing point's name, ``station`` its station (plan arc length along
+the profile line, m; the same for a point in every descent), ``time`` when the sled passed
+it on that descent's clock, s; ``speed``
 (optional) a speed trap's speed there, m/s. Each descent needs at least two points.
 
 Known totals (optional): the elevations of the profile line at the first and the last
@@ -95,7 +96,7 @@ MIN_REST = 1.0  # s of rest rows before time 0
 MAX_GAP_SAMPLES = 5.0  # a step longer than this many median steps is a gap in the record
 MAX_DESCENT_BYTES = 256 << 20
 FLOOR_TILT = math.radians(10.0)  # below it the offset fades to 0 (the floor)
-REST_ACCEL_TOL = 0.5  # m/s^2: | |f| - g | at rest
+REST_ACCEL_TOL = 1.5  # m/s^2: | |f| - g | at rest (offsets of 20 mg pass, a push does not)
 REST_GYRO_TOL = math.radians(3.0)  # rad/s: |rate - offset| at rest
 IMU_HEIGHT = 0.125  # m: the thesis sled's reference point above the runners (params.c)
 GRID_STEP = 1.0  # m between fused stations
@@ -251,10 +252,10 @@ def read_timing(path: str | Path, descents: list[Descent]) -> list[Descent]:
             return row[i].strip() if i is not None and i < len(row) else ""
 
         name, point = cell("descent"), cell("point")
+        if not name:
+            raise TrackSpecError(fname, f"row {r}.descent", "a descent's name (its CSV's stem)")
         if name not in by_name:
-            raise TrackSpecError(
-                fname, f"row {r}.descent", f"one of the descents {sorted(by_name)}", name
-            )
+            continue  # a descent not imported this time (one timing file for a day's runs)
         if not point:
             raise TrackSpecError(fname, f"row {r}.point", "a timing point's name", point)
         st = _number(fname, r, "station", cell("station"))
