@@ -262,11 +262,11 @@ def read_timing(path: str | Path, descents: list[Descent]) -> list[Descent]:
         tm = _number(fname, r, "time", cell("time"))
         d = by_name[name]
         t_end = d.t[-1] + MAX_GAP_SAMPLES * float(d.t[-1] - d.t[-2])
-        if not (0.0 < tm <= t_end):
+        if not (0.0 <= tm <= t_end):
             raise TrackSpecError(
                 fname,
                 f"row {r}.time",
-                f"a time within {name}'s descent (0, {t_end:g}] s",
+                f"a time within {name}'s descent [0, {t_end:g}] s",
                 tm,
             )
         if point in station_of and abs(station_of[point][0] - st) > 1e-6:
@@ -431,14 +431,13 @@ def smooth_descent(d: Descent, *, imu_height: float = IMU_HEIGHT) -> dict[str, n
     }
 
 
-def _rigid2d(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rotation (2, 2) and shift (2,) taking src (n, 2) onto dst (n, 2), least squares."""
+def rigid_plan_fit(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation (2, 2) and shift (2,) taking src (n, 2) onto dst (n, 2), least squares
+    (Kabsch: the SVD of the cross-covariance, no reflection)."""
     cs, cd = src.mean(axis=0), dst.mean(axis=0)
     u, _, vt = np.linalg.svd((src - cs).T @ (dst - cd))
-    r = (u @ vt).T
-    if np.linalg.det(r) < 0:
-        vt[-1] *= -1
-        r = (u @ vt).T
+    d = np.sign(np.linalg.det(u @ vt))
+    r = (u @ np.diag([1.0, d]) @ vt).T
     return r, cd - r @ cs
 
 
@@ -467,7 +466,7 @@ def fuse(
         lats.append(np.interp(grid, s, e["u"][keep]))
     ref = lines[0]
     for i, ln in enumerate(lines):
-        r, sh = _rigid2d(ln[:, :2], ref[:, :2])
+        r, sh = rigid_plan_fit(ln[:, :2], ref[:, :2])
         ln = ln.copy()
         ln[:, :2] = ln[:, :2] @ r.T + sh
         z0 = float(np.interp(s_first, grid, ln[:, 2]))

@@ -108,3 +108,29 @@ def surface_errors(truth_track, recon_track, every: int = 7) -> dict:
         "section_max": float(d.max()),
         "section_rms_curves": float(np.sqrt(np.mean(dc**2))) if len(dc) else 0.0,
     }
+
+
+def aligned_line_errors(truth: CenterLine, recon_spec, step: float = 0.25) -> dict:
+    """:func:`line_errors` of a reconstruction given in its own plan frame (descents: the
+    first descent's start heading is the x axis): the reconstruction rotated and shifted
+    onto the truth first (least squares over the stations both cover, 1 m apart; plan only,
+    elevations as they are). Adds ``rotation_deg`` and ``shift_m`` of that fit."""
+    import dataclasses
+    import math
+
+    from .descents import rigid_plan_fit
+
+    recon = CenterLine(recon_spec)
+    s = np.arange(max(truth.s0, recon.s0), min(truth.s_end, recon.s_end), 1.0)
+    r, shift = rigid_plan_fit(recon.xy(s), truth.xy(s))
+    ang = math.atan2(r[1, 0], r[0, 0])
+    origin = r @ np.asarray(recon_spec.origin, dtype=float) + shift
+    moved = dataclasses.replace(
+        recon_spec,
+        origin=(float(origin[0]), float(origin[1])),
+        heading0=recon_spec.heading0 + ang,
+    )
+    out = line_errors(truth, CenterLine(moved), step)
+    out["rotation_deg"] = math.degrees(ang)
+    out["shift_m"] = float(np.linalg.norm(shift))
+    return out

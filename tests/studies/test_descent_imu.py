@@ -1,0 +1,126 @@
+"""Recorded descents from simulated ones: the IMU synthesis is consistent with the importer's
+strapdown (an exact record integrates back to the log's attitude), and (slow) tracks
+reconstructed from 3-5 simulated descents meet the issue's targets against the truth:
+horizontal profile line <= 1 m RMS, elevation <= 0.3 m RMS, and the descents re-simulated
+on the reconstruction within 0.1 s of the originals at every timing point."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from skeleton_exudyn.studies.descent_imu import (
+    BMI088,
+    ImuModel,
+    imu_from_log,
+    simulate_descents,
+    split_differences,
+    timing_stations,
+    write_descents,
+)
+from track_builder.centerline import CenterLine
+from track_builder.importers import import_descents
+from track_builder.importers.descents import Descent, attitude
+from track_builder.importers.truth import aligned_line_errors
+from track_builder.spec import load_spec
+from track_builder.track import resolve_track_path
+
+SCENES = Path(__file__).resolve().parents[2] / "scenes"
+EXACT = ImuModel("exact", 0.0, 0.0, 0.0, 0.0)
+
+
+def tumbling_log(n: int = 400, dt: float = 0.01) -> dict[str, np.ndarray]:
+    """A log of a body turning about a changing axis while accelerating: quat (scalar first),
+    vel, t, s."""
+    t = np.arange(n) * dt
+    ang = np.column_stack([0.4 * t, 0.3 * np.sin(2 * t), 0.2 * np.cos(3 * t) - 0.2])
+    rot = Rotation.from_euler("ZYX", ang)
+    q = rot.as_quat()[:, [3, 0, 1, 2]]
+    vel = rot.apply([1.0, 0.0, 0.0]) * (10.0 + 0.5 * t)[:, None]
+    return {"t": t, "quat": q, "vel": vel, "s": 10.0 * t}
+
+
+def test_exact_record_integrates_back_to_the_log_attitude():
+    log = tumbling_log()
+    t, acc, gyro = imu_from_log(log, model=EXACT, rng=np.random.default_rng(0), rest=1.0)
+    assert np.all(t[t < 0] < 0) and (t < 0).sum() == 100
+    # at rest: the specific force is g along the world up, in the sled frame
+    r0 = Rotation.from_quat(log["quat"][0, [1, 2, 3, 0]])
+    assert np.allclose(acc[0], r0.inv().apply([0.0, 0.0, 9.81]), atol=1e-12)
+    assert np.allclose(gyro[t < 0], 0.0)
+    d = Descent("x.csv", "x", t, acc, gyro, "")
+    rot, bg = attitude(d)
+    truth = Rotation.from_quat(log["quat"][:-1, [1, 2, 3, 0]])
+    err = (rot * truth.inv()).magnitude()
+    assert np.max(err) < 1e-9 and np.allclose(bg, 0.0)
+    # the specific force is the log's acceleration less gravity, in the sled frame
+    a_world = rot.apply(acc[t >= 0]) + np.array([0.0, 0.0, -9.81])
+    a_log = np.diff(log["vel"], axis=0) / 0.01
+    assert np.allclose(a_world, a_log, atol=1e-9)
+
+
+def test_bmi088_noise_and_offsets():
+    log = tumbling_log(n=4001)
+    rng = np.random.default_rng(1)
+    t, acc, gyro = imu_from_log(log, model=BMI088, rng=rng, rest=1.0)
+    t0, acc0, gyro0 = imu_from_log(log, model=EXACT, rng=rng, rest=1.0)
+    dg = gyro - gyro0
+    # white noise at density * sqrt(rate / 2) about a constant per-axis offset
+    assert np.std(dg, axis=0) == pytest.approx(
+        np.full(3, math.radians(0.014) * math.sqrt(50.0)), rel=0.05
+    )
+    assert np.all(np.abs(dg.mean(axis=0)) < 4 * math.radians(1.0))
+    da = acc - acc0
+    assert np.std(da, axis=0) == pytest.approx(
+        np.full(3, 175e-6 * 9.80665 * math.sqrt(50)), rel=0.05
+    )
+
+
+def _reconstruct(track: str, scene: str, n: int, tmp: Path) -> dict:
+    spec = load_spec(resolve_track_path(track))
+    logs, _ = simulate_descents(SCENES / scene, n)
+    points = timing_stations(spec.start_station, spec.finish_station)
+    d = write_descents(logs, tmp, points, seed=7)
+    z = CenterLine(spec).position(np.array([points[0][1], points[-1][1]]))[:, 2]
+    rep = import_descents(
+        d["descents"],
+        tmp / "recon.toml",
+        timing=d["timing"],
+        start_elevation=float(z[0]),
+        finish_elevation=float(z[1]),
+    )
+    rec = load_spec(tmp / "recon.toml")
+    err = aligned_line_errors(CenterLine(spec), rec)
+    splits = split_differences(SCENES / scene, tmp / "recon.toml", logs, points)
+    return {"rep": rep, "err": err, "splits": splits, "spec": spec, "rec": rec}
+
+
+@pytest.mark.slow
+def test_banked_curve_from_three_descents(tmp_path):
+    r = _reconstruct("banked_curve", "banked_curve.toml", 3, tmp_path)
+    err = r["err"]
+    assert err["compared_m"] > 350
+    assert err["plan_rms"] <= 1.0, err
+    assert err["elevation_rms"] <= 0.3, err
+    curves = [g for g in r["rec"].segments if g.kind == "curve"]
+    assert len(curves) == 1 and curves[0].direction == "left"
+    assert curves[0].radius == pytest.approx(25.0, rel=0.03)
+    for d in r["splits"]:
+        assert set(d) >= {"Start", "I3", "Finish"}
+        assert max(abs(v) for v in d.values()) <= 0.1, r["splits"]
+
+
+@pytest.mark.slow
+def test_park_city_from_five_descents(tmp_path):
+    r = _reconstruct("park_city", "park_city_autopilot.toml", 5, tmp_path)
+    err = r["err"]
+    assert err["compared_m"] > 1200
+    assert err["plan_rms"] <= 1.0, err
+    assert err["elevation_rms"] <= 0.3, err
+    for d in r["splits"]:
+        assert len(d) == 7
+        assert max(abs(v) for v in d.values()) <= 0.1, r["splits"]
