@@ -189,6 +189,7 @@ def import_descents(
                 plan_residual=np.linalg.norm(plan.residuals, axis=1),
                 z_residual=fit["rz"],
                 title=f"{name} (from {len(ds)} descents)",
+                descents=(fused["station"], fused["lines"], fused["xyz"]),
                 force=force,
             )
         )

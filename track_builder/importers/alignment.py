@@ -24,8 +24,6 @@ spec's ``[source]`` table.
 
 from __future__ import annotations
 
-import csv
-import hashlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,8 +33,8 @@ from scipy.interpolate import make_lsq_spline
 from scipy.spatial import cKDTree
 
 from ..errors import TrackSpecError, clip_text
-from ..files import read_input_bytes
 from ..spec import LAYOUT_CLEARANCE, MAX_GRADE
+from .csvrows import cell_number, csv_rows, header_columns
 from .linefit import PlanFit, fit_plan
 
 MAX_GAP = 10.0  # m between stations: clothoids of 10-40 m need a few points each
@@ -67,28 +65,14 @@ def read_alignment(path: str | Path) -> Alignment:
     path = Path(path)
     fname = path.name
     # the one input reader: a regular file (no FIFO, device or folder), at most 16 MB
-    raw = read_input_bytes(path, "alignment CSV", error=TrackSpecError)
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise TrackSpecError(
-            fname, "(file)", "UTF-8 text (CSV)", f"undecodable byte at position {e.start}"
-        ) from None
-    rows = list(csv.reader(text.splitlines()))
-    if not rows:
-        raise TrackSpecError(fname, "(header)", f"a header row {','.join(COLUMNS)}")
-    header = [h.strip().lower() for h in rows[0]]
-    for c in COLUMNS:
-        if c not in header:
-            raise TrackSpecError(
-                fname, "(header)", f"columns {', '.join(COLUMNS)} (missing {c!r})", rows[0]
-            )
+    rows, sha = csv_rows(path, "alignment CSV")
+    cols = header_columns(fname, rows, COLUMNS)
+    header = list(cols)
     for h in header:
         if h not in COLUMNS + OPTIONAL:
             raise TrackSpecError(
                 fname, f"(header).{clip_text(h)}", f"one of the columns {list(COLUMNS + OPTIONAL)}"
             )
-    cols = {h: i for i, h in enumerate(header)}
     vals: dict[str, list[float]] = {h: [] for h in header}
     line_of: list[int] = []
     for r, row in enumerate(rows[1:], start=2):
@@ -99,13 +83,7 @@ def read_alignment(path: str | Path) -> Alignment:
             if cell == "" and h in OPTIONAL:
                 vals[h].append(math.nan)
                 continue
-            try:
-                v = float(cell)
-            except ValueError:
-                raise TrackSpecError(fname, f"row {r}.{h}", "a number", clip_text(cell)) from None
-            if not math.isfinite(v):
-                raise TrackSpecError(fname, f"row {r}.{h}", "a finite number", cell)
-            vals[h].append(v)
+            vals[h].append(cell_number(fname, r, h, cell))
         line_of.append(r)
     n = len(line_of)
     if n < MIN_ROWS:
@@ -181,7 +159,7 @@ def read_alignment(path: str | Path) -> Alignment:
             raise TrackSpecError(
                 fname, f"row {rows_no[j]}.wall_height", "a height in (0.6, 10] m", wall[j]
             )
-    return Alignment(fname, s, xyz, bank, wall, hashlib.sha256(raw).hexdigest())
+    return Alignment(fname, s, xyz, bank, wall, sha)
 
 
 def fit_elevation(

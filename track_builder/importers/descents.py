@@ -74,8 +74,6 @@ the known totals.
 
 from __future__ import annotations
 
-import csv
-import hashlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -84,9 +82,9 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
-from ..errors import TrackSpecError, clip_text
-from ..files import read_input_bytes
+from ..errors import TrackSpecError
 from ..sections import parametric_section, section_u, wall_inclination
+from .csvrows import cell_number, csv_rows, header_columns
 
 G = 9.81
 COLUMNS = ("time", "ax", "ay", "az", "gx", "gy", "gz")
@@ -132,45 +130,12 @@ class Descent:
     traps: tuple[tuple[float, float, float], ...] = ()
 
 
-def _rows(path: Path, what: str) -> tuple[list[list[str]], str, str]:
-    raw = read_input_bytes(path, what, MAX_DESCENT_BYTES, TrackSpecError)
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise TrackSpecError(
-            path.name, "(file)", f"UTF-8 text ({what})", f"undecodable byte at position {e.start}"
-        ) from None
-    return list(csv.reader(text.splitlines())), text, hashlib.sha256(raw).hexdigest()
-
-
-def _header(fname: str, rows: list[list[str]], need: tuple[str, ...]) -> dict[str, int]:
-    if not rows:
-        raise TrackSpecError(fname, "(header)", f"a header row {','.join(need)}")
-    header = [h.strip().lower() for h in rows[0]]
-    for c in need:
-        if c not in header:
-            raise TrackSpecError(
-                fname, "(header)", f"columns {', '.join(need)} (missing {c!r})", rows[0]
-            )
-    return {h: i for i, h in enumerate(header)}
-
-
-def _number(fname: str, r: int, col: str, cell: str) -> float:
-    try:
-        v = float(cell)
-    except ValueError:
-        raise TrackSpecError(fname, f"row {r}.{col}", "a number", clip_text(cell)) from None
-    if not math.isfinite(v):
-        raise TrackSpecError(fname, f"row {r}.{col}", "a finite number", cell)
-    return v
-
-
 def read_descent(path: str | Path) -> Descent:
     """Read and check a descent CSV (module docstring); TrackSpecError names file and row."""
     path = Path(path)
     fname = path.name
-    rows, _, sha = _rows(path, "descent CSV")
-    cols = _header(fname, rows, COLUMNS)
+    rows, sha = csv_rows(path, "descent CSV", MAX_DESCENT_BYTES)
+    cols = header_columns(fname, rows, COLUMNS)
     vals, line_of = [], []
     for r, row in enumerate(rows[1:], start=2):
         if not row or all(not c.strip() for c in row):
@@ -178,7 +143,7 @@ def read_descent(path: str | Path) -> Descent:
         out = []
         for c in COLUMNS:
             i = cols[c]
-            out.append(_number(fname, r, c, row[i].strip() if i < len(row) else ""))
+            out.append(cell_number(fname, r, c, row[i].strip() if i < len(row) else ""))
         vals.append(out)
         line_of.append(r)
     if len(vals) < 2:
@@ -237,8 +202,8 @@ def read_timing(path: str | Path, descents: list[Descent]) -> list[Descent]:
     """Read the timing CSV and attach its marks and traps to the descents (by name)."""
     path = Path(path)
     fname = path.name
-    rows, _, _ = _rows(path, "timing CSV")
-    cols = _header(fname, rows, TIMING_COLUMNS)
+    rows, _ = csv_rows(path, "timing CSV")
+    cols = header_columns(fname, rows, TIMING_COLUMNS)
     by_name = {d.name: d for d in descents}
     marks: dict[str, list] = {d.name: [] for d in descents}
     traps: dict[str, list] = {d.name: [] for d in descents}
@@ -258,8 +223,8 @@ def read_timing(path: str | Path, descents: list[Descent]) -> list[Descent]:
             continue  # a descent not imported this time (one timing file for a day's runs)
         if not point:
             raise TrackSpecError(fname, f"row {r}.point", "a timing point's name", point)
-        st = _number(fname, r, "station", cell("station"))
-        tm = _number(fname, r, "time", cell("time"))
+        st = cell_number(fname, r, "station", cell("station"))
+        tm = cell_number(fname, r, "time", cell("time"))
         d = by_name[name]
         t_end = d.t[-1] + MAX_GAP_SAMPLES * float(d.t[-1] - d.t[-2])
         if not (0.0 <= tm <= t_end):
@@ -282,7 +247,7 @@ def read_timing(path: str | Path, descents: list[Descent]) -> list[Descent]:
         marks[name].append((point, st, tm))
         sp = cell("speed")
         if sp:
-            v = _number(fname, r, "speed", sp)
+            v = cell_number(fname, r, "speed", sp)
             if not (0.0 < v < 60.0):
                 raise TrackSpecError(fname, f"row {r}.speed", "a speed in (0, 60) m/s", v)
             traps[name].append((st, tm, v))

@@ -22,11 +22,14 @@ def write_fit_preview(
     z_residual: np.ndarray,
     title: str,
     sections: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] | None = None,
+    descents: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     force: bool = False,
 ) -> Path:
     """Write the fit preview; xy (n, 2) data points (m) with their stations (n,) and plan and
     elevation residuals (n,) m; sections: (station, points yz (m, 2), fitted yz (80, 2),
-    residuals (m,)) in the section plane, m. An existing file at ``path`` is refused unless
+    residuals (m,)) in the section plane, m; descents: (stations (n,), each descent's line
+    (k, n, 3) and the fused line (n, 3)), m, drawn in the plan and as their elevations'
+    differences from the fused line. An existing file at ``path`` is refused unless
     ``force`` (:func:`track_builder.files.write_atomic`). Returns the path."""
     import matplotlib
 
@@ -41,6 +44,9 @@ def write_fit_preview(
     p = line.xy(s)
     lim = max(float(np.percentile(np.abs(plan_residual), 99)), 1e-3)
     sc = ax.scatter(xy[:, 0], xy[:, 1], c=np.abs(plan_residual), s=3, cmap="viridis", vmax=lim)
+    if descents is not None:
+        for k, ln in enumerate(descents[1]):
+            ax.plot(ln[:, 0], ln[:, 1], "-", color="0.6", lw=0.5, label=None if k else "descents")
     ax.plot(p[:, 0], p[:, 1], "r-", lw=0.6, label="fitted line")
     for c in line.curves:
         q = line.xy([c.s_entry, c.s_exit])
@@ -60,6 +66,11 @@ def write_fit_preview(
     ax.set_title("plan residuals (curves shaded)")
     ax = fig.add_subplot(1, ncol, 3)
     ax.plot(station, z_residual * 100, ".", ms=2, color="tab:green")
+    if descents is not None:
+        for k, ln in enumerate(descents[1]):
+            dz = (ln[:, 2] - descents[2][:, 2]) * 100
+            ax.plot(descents[0], dz, "-", color="0.6", lw=0.5, label=None if k else "descents")
+        ax.legend(fontsize=8)
     ax.set_xlabel("station, m")
     ax.set_ylabel("elevation residual, cm")
     ax.set_title("elevation residuals")
