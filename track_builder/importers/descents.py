@@ -38,8 +38,13 @@ Method (per descent, then fused)
    pitch from the mean specific force at rest (yaw 0: the descent's own frame); then the
    offset-corrected rates integrated (one rotation per row).
 2. Speed and station by a Kalman filter and RTS smoother (filterpy) on the state
-   (station s, speed v, along-track acceleration error b, 1): the sled moves along its x'
-   axis (no side slip), so dv/dt = f_x' - g (x'.z) - b; the station (of the profile line)
+   (station s, speed v, along-track acceleration error b, start tilt error d (world x, y),
+   1): the sled moves along its x' axis (no side slip), so
+   dv/dt = f_x' - g (x'.z) - b + g (d x x').z. At rest the accelerometer's offset o is read
+   as tilt (d), so there b = g (d x x').z (a pseudo-measurement); as the sled turns, the
+   world-fixed tilt error projects differently on its direction and the timing points
+   see it: d is estimated and taken off the attitude before the path is integrated (the
+   elevation's error would otherwise grow with every turn). The station (of the profile line)
    advances as ds/dt = v_h + psi_dot u, v_h the horizontal speed, psi_dot the yaw rate about
    the vertical and u the sled's lateral offset from the line (+ left; the inner-outer
    travel difference in a curve). The timing points anchor s, the speed traps v; b is a
@@ -112,6 +117,8 @@ Q_STATION = 0.02
 Q_BIAS = 0.002
 SIGMA_TIMING = 0.05
 SIGMA_TRAP = 0.05
+SIGMA_REST = 0.01  # m/s^2: the offset-tilt relation at rest (the rest's mean, model error)
+TILT_PRIOR = 0.03  # rad: the start tilt error (an accelerometer offset of up to ~3 %g)
 
 
 @dataclass(frozen=True)
@@ -341,34 +348,41 @@ def smooth_descent(d: Descent, *, imu_height: float = IMU_HEIGHT) -> dict[str, n
     acc_along = f[:, 0] - G * ex[:, 2]
     dt = np.diff(t)
 
-    kf = KalmanFilter(dim_x=4, dim_z=1)
+    # state: station, speed, along-track acceleration error, the start attitude's tilt
+    # error (world x, y, rad: the accelerometer's offset read as tilt at rest), 1
+    kf = KalmanFilter(dim_x=6, dim_z=1)
     first = d.marks[0]
     v_prior = (d.marks[1][1] - first[1]) / (d.marks[1][2] - first[2])
-    kf.x = np.array([first[1] - v_prior * first[2], v_prior, 0.0, 1.0])
-    kf.P = np.diag([100.0**2, 15.0**2, 0.5**2, 0.0])
+    kf.x = np.array([first[1] - v_prior * first[2], v_prior, 0.0, 0.0, 0.0, 1.0])
+    kf.P = np.diag([100.0**2, 15.0**2, 0.5**2, TILT_PRIOR**2, TILT_PRIOR**2, 0.0])
     n = len(t)
-    xs, ps = np.zeros((n, 4)), np.zeros((n, 4, 4))
-    fs, qs = np.zeros((n, 4, 4)), np.zeros((n, 4, 4))
-    fs[0] = np.eye(4)
-    meas: dict[int, list[tuple[np.ndarray, float, float]]] = {}
+    xs, ps = np.zeros((n, 6)), np.zeros((n, 6, 6))
+    fs, qs = np.zeros((n, 6, 6)), np.zeros((n, 6, 6))
+    fs[0] = np.eye(6)
+    # at rest the tilt error is the offset over g, which is the acceleration error then
+    h0 = np.array([[0.0, 0.0, 1.0, -G * ex[0, 1], G * ex[0, 0], 0.0]])
+    meas: dict[int, list[tuple[np.ndarray, float, float]]] = {0: [(h0, 0.0, SIGMA_REST)]}
     for _, st, tm in d.marks:
         k = min(int(np.searchsorted(t, tm, side="right")) - 1, n - 1)
-        meas.setdefault(k, []).append(
-            (np.array([[1.0, hfrac[k] * (tm - t[k]), 0.0, 0.0]]), st, SIGMA_TIMING)
-        )
+        hk = np.array([[1.0, hfrac[k] * (tm - t[k]), 0.0, 0.0, 0.0, 0.0]])
+        meas.setdefault(k, []).append((hk, st, SIGMA_TIMING))
     for _, tm, sp in d.traps:
         k = min(int(np.searchsorted(t, tm, side="right")) - 1, n - 1)
-        meas.setdefault(k, []).append((np.array([[0.0, 1.0, 0.0, 0.0]]), sp, SIGMA_TRAP))
+        hk = np.array([[0.0, 1.0, 0.0, 0.0, 0.0, 0.0]])
+        meas.setdefault(k, []).append((hk, sp, SIGMA_TRAP))
     for k in range(n):
         if k > 0:
             h = dt[k - 1]
             j = k - 1
-            fk = np.eye(4)
+            fk = np.eye(6)
             fk[0, 1] = h * hfrac[j]
-            fk[0, 3] = h * yaw_rate[j] * u[j]
+            fk[0, 5] = h * yaw_rate[j] * u[j]
+            # dv/dt = f_x - g x'.z - b + g (tilt error x x').z
             fk[1, 2] = -h
-            fk[1, 3] = h * acc_along[j]
-            qk = np.diag([Q_STATION**2 * h, Q_ACCEL**2 * h, Q_BIAS**2 * h, 0.0])
+            fk[1, 3] = h * G * ex[j, 1]
+            fk[1, 4] = -h * G * ex[j, 0]
+            fk[1, 5] = h * acc_along[j]
+            qk = np.diag([Q_STATION**2 * h, Q_ACCEL**2 * h, Q_BIAS**2 * h, 0.0, 0.0, 0.0])
             kf.predict(F=fk, Q=qk)
             fs[k], qs[k] = fk, qk
         for hm, z, sig in meas.get(k, []):
@@ -376,6 +390,9 @@ def smooth_descent(d: Descent, *, imu_height: float = IMU_HEIGHT) -> dict[str, n
         xs[k], ps[k] = kf.x, kf.P
     xsm, psm, _, _ = kf.rts_smoother(xs, ps, fs, qs, inv=np.linalg.pinv)
     s, v = xsm[:, 0], np.maximum(xsm[:, 1], 0.0)
+    tilt_err = np.array([xsm[0, 3], xsm[0, 4], 0.0])
+    ex = ex - np.cross(tilt_err, ex)
+    ez = ez - np.cross(tilt_err, ez)
     # the sled's path: its speed along its x' axis; the line point: less its offset in the
     # section (lateral u, height on the wall) and its reference point's height above the ice
     vel = v[:, None] * ex
@@ -393,6 +410,7 @@ def smooth_descent(d: Descent, *, imu_height: float = IMU_HEIGHT) -> dict[str, n
         "wall": hw,
         "yaw_rate": yaw_rate,
         "gyro_offset": bg,
+        "tilt_error": tilt_err[:2],
     }
 
 
