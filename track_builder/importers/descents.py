@@ -105,6 +105,7 @@ IMU_HEIGHT = 0.125  # m: the thesis sled's reference point above the runners (pa
 GRID_STEP = 1.0  # m between fused stations
 EXTEND = 5.0  # m of straight continued beyond the data at either end
 SMOOTH = 2.0  # m, Gaussian smoothing of the fused line before the fit
+FIT_STEP = 2.0  # m between the points the line is fitted to
 FIT_NOISE = 0.2  # m, scale of the fit's soft-L1 loss (the fused line's error scale)
 MERGE_GAP = 15.0  # m: curving runs of one sign closer than this are one curve (a clothoid)
 WALL_MARGIN = 0.5  # m above the highest point a descent reached
@@ -574,6 +575,9 @@ def fit_descents(
     # the fused line's wiggles shorter than a few metres (the offset's error where a
     # clothoid's section eases between the floor and the bowl) would read as short curves
     p = gaussian_filter1d(p, SMOOTH / GRID_STEP, axis=0, mode="nearest")
+    # every FIT_STEP m (the fit's cost grows with the points; 2 m as a survey's)
+    take = max(int(round(FIT_STEP / GRID_STEP)), 1)
+    g, p = np.append(g[:-1:take], g[-1]), np.vstack([p[:-1:take], p[-1:]])
     plan = fit_plan(g, p[:, :2], noise=FIT_NOISE, merge_gap=MERGE_GAP)
     s0, s1 = plan.station0, plan.station0 + plan.length
     knots, zt, rz = fit_elevation(plan.stations, p[:, 2], s0, s1, robust=False)
