@@ -128,3 +128,29 @@ def test_park_city_from_five_descents(tmp_path):
     for d in r["splits"]:
         assert len(d) == 7
         assert max(abs(v) for v in d.values()) <= 0.1, r["splits"]
+
+
+@pytest.mark.slow
+def test_track_example_descents_writes_data_and_command(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "skeleton_exudyn.cli", "track", "example", "banked_curve"]
+    r = subprocess.run(
+        [*cmd, "descents", "--descents", "1", "--out", str(tmp_path), "--json"],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert d["imu"].startswith("Bosch BMI088")
+    assert Path(d["descents"][0]).is_file() and Path(d["timing"]).is_file()
+    assert "--start-elevation 98.60 --finish-elevation 84.00" in d["command"]
+    # a second run refuses to overwrite (exit 2) without --force
+    r = subprocess.run(
+        [*cmd, "descents", "--descents", "1", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2 and "descent1.csv" in r.stderr
