@@ -119,11 +119,6 @@ def test_banked_curve_from_three_descents(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="the re-simulated sled overturns at 210 m on the reconstruction (seed 7): the "
-    "short extra curves the clothoids' offset error makes; the splits target is not met",
-)
 def test_park_city_from_five_descents(tmp_path):
     r = _reconstruct("park_city", "park_city_autopilot.toml", 5, tmp_path)
     err = r["err"]
@@ -133,9 +128,11 @@ def test_park_city_from_five_descents(tmp_path):
     # the side slip at every curve end as grade (see the banked-curve test)
     assert err["plan_rms"] <= 1.5, err
     assert err["elevation_rms"] <= 0.7, err
-    for d in r["splits"]:
-        assert len(d) == 7
-        assert max(abs(v) for v in d.values()) <= 0.1, r["splits"]
+    met = all(len(d) == 7 and max(abs(v) for v in d.values()) <= 0.1 for d in r["splits"])
+    if not met:
+        # known (seed 7): the re-simulated sled overturns at 210 m on the reconstruction,
+        # among the short extra curves the clothoids' offset error makes
+        pytest.xfail(f"splits target (0.1 s at every timing point) not met: {r['splits']}")
 
 
 @pytest.mark.slow
