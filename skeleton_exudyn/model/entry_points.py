@@ -55,7 +55,11 @@ from track_builder.surface import OUT_DIST, OUT_S, OUT_SIZE, OUT_U, OUT_W
 def _evaluate(sarr, marr, work, q, qd, level, match_qd):
     """Kinematics at (q, qd) unless the buffer holds them (KEY; qd compared only if
     match_qd), then the forces up to ``level`` (1: Q, 2: Q and its Jacobians) at the control
-    block's inputs unless already there. The evaluation cache of every caller."""
+    block's inputs unless already there. The evaluation cache of every caller.
+
+    Compiled callers pass ``level`` and ``match_qd`` as ``np.int64`` / ``np.bool_`` values:
+    numba compiles a function once per literal argument value it is called with, and each
+    such copy of this function re-optimizes the whole model below it (seconds of compile)."""
     c0, k0 = Wk.CTL, Wk.KEY
     same = work[c0 + Ctl.KIN_OK] > 0.5
     if same:
@@ -156,7 +160,7 @@ def _evaluate_call(sarr, marr, work, q, qd, add_reference, level, match_qd):
     for i in range(NQ):
         x[i] = q[i] + work[Wk.REF + i] if add_reference else q[i]
         v[i] = qd[i]
-    _evaluate(sarr, marr, work, x, v, level, match_qd)
+    _evaluate(sarr, marr, work, x, v, np.int64(level), np.bool_(match_qd))
 
 
 @njit(cache=True)
@@ -262,7 +266,7 @@ def step_record_nb(s0, s1, s2, s3, s4, mf, mi, work, q, qd):
         return STOP_NON_FINITE
     sarr = (s0, s1, s2, s3, s4)
     marr = mesh_tuple_nb(mf, mi)
-    _evaluate(sarr, marr, work, q, qd, 1, True)
+    _evaluate(sarr, marr, work, q, qd, np.int64(1), np.bool_(True))
     cm_query_nb(s0, s1, s2, s3, s4, mf, mi, work, q[0], q[1], q[2])
     cm = work[Wk.CM : Wk.CM + OUT_SIZE]
     prm = work[Wk.PRM : Wk.PRM + N_PRM]

@@ -77,8 +77,8 @@ def missing_kernels(
     for mod in _kernel_modules(backend):
         for name in dir(mod):
             f = getattr(mod, name)
-            if not isinstance(f, CPUDispatcher):
-                continue
+            if not isinstance(f, CPUDispatcher) or f.targetoptions.get("inline") == "always":
+                continue  # an inlined function is compiled inside its callers only
             if every_step and name not in wanted:
                 continue
             index = _index(f)

@@ -59,7 +59,7 @@ def _model(sarr, marr, work, q, qd, level, match_qd):
     at (q, qd) unless cached, forces up to ``level`` (0 none, 1 Q, 2 Q and Jacobians)."""
     evaluate_nb(
         sarr[0], sarr[1], sarr[2], sarr[3], sarr[4],
-        marr[0], marr[1], work, q, qd, level, match_qd,
+        marr[0], marr[1], work, q, qd, np.int64(level), np.bool_(match_qd),
     )  # fmt: skip
 
 

@@ -38,3 +38,21 @@ def test_the_every_step_kernels_exist() -> None:
     for n in names:
         f = getattr(entry_points, n, None) or getattr(reference_kernels, n, None)
         assert isinstance(f, CPUDispatcher), n
+
+
+def test_inlined_functions_are_not_waited_for() -> None:
+    """A function numba inlines into its callers never gets a cache entry of its own: the
+    first-run check and its progress bar must not count it (it would never arrive)."""
+    from numba.core.registry import CPUDispatcher
+
+    import track_builder.surface as surface
+    from skeleton_exudyn.run import first_compile
+
+    inlined = [
+        f
+        for f in vars(surface).values()
+        if isinstance(f, CPUDispatcher) and f.targetoptions.get("inline") == "always"
+    ]
+    assert inlined
+    waited_for = set(first_compile.missing_kernels("exudyn"))
+    assert not any(first_compile._index(f) in waited_for for f in inlined)
