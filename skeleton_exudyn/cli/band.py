@@ -20,7 +20,7 @@ def add_parser(sub) -> None:
     p.add_argument("band", help="band file (a sweep file with random or lhs axes)")
     p.add_argument("--samples", type=int, help="number of descents (overrides the file)")
     add_runner_options(p)
-    p.add_argument("--out", help="output folder (default: sweeps/<name>/)")
+    p.add_argument("--out", metavar="FOLDER", help="output folder (default: sweeps/<name>/)")
     add_json_option(p)
     add_quiet_option(p)
     p.set_defaults(func=cmd_band)

@@ -18,6 +18,14 @@ def add_parser(sub) -> None:
     p = sub.add_parser("calibrate", help="fit scene parameters to split times and speeds")
     p.add_argument("calib", help="calibration file (TOML)")
     add_runner_options(p)
+    p.add_argument(
+        "--out",
+        metavar="FILE",
+        help="also write the fit (the --json object, with the calibration and scene files) to "
+        "this JSON file, once the fit is done (a file, as for run, play and bench; sweep, band "
+        "and the reports take a folder)",
+    )
+    p.add_argument("--force", action="store_true", help="replace an existing --out file")
     add_json_option(p)
     p.set_defaults(func=cmd_calibrate)
 
@@ -26,9 +34,13 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     """Run the fit; print fitted values, uncertainty, residuals, runs and warnings."""
     from skeleton_exudyn.studies.calibrate import CalibrationInterrupted, calibrate
     from skeleton_exudyn.studies.calibration_file import CalibrationError, load_calibration
+    from track_builder.files import check_target, write_atomic
 
     runner = runner_options(args, CalibrationError)
     spec = load_calibration(args.calib)
+    force = getattr(args, "force", False)
+    if args.out:
+        check_target(args.out, force=force, what="calibration result")  # before the runs
 
     def step(h: dict) -> None:
         vals = ", ".join(f"{k} = {v:.6g}" for k, v in h["values"].items())
@@ -45,8 +57,11 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
             on_step=None if args.json else step,
         )
     except CalibrationInterrupted as e:
-        print_interrupted(e.best, args.json)
+        print_interrupted(e.best, args.json)  # no fit: nothing written to --out
         return 130
+    if args.out:
+        doc = {"calibration": str(spec.path), "scene": str(spec.base.path), **res.as_json()}
+        write_atomic(args.out, json_text(doc) + "\n", force=force, what="calibration result")
     if args.json:
         print(json_text(res.as_json()))
         return 0

@@ -336,9 +336,11 @@ def test_interrupted_calibration_reports_no_fit(folder, truth, capsys, monkeypat
         '"sled.cd" = { low = 0.2, high = 0.6, start = 0.4 }\n'
         f'[[target]]\npoint = "p60"\ntime = {t60}\nsd = 0.05\n',
     )
-    assert main(["calibrate", str(doc), "--workers", "0"]) == 130
+    result = folder / "interrupted.json"
+    assert main(["calibrate", str(doc), "--workers", "0", "--out", str(result)]) == 130
     out, err = capsys.readouterr()
     assert len(calls) == 2
+    assert not result.exists()  # no fit, nothing written
     assert "calibration:" not in out and "+-" not in out  # no fit reported
     lines = [ln for ln in err.splitlines() if ln.startswith("skeleton:")]
     assert len(lines) == 1 and "no fit" in lines[0] and "best point so far" in lines[0]
@@ -348,3 +350,36 @@ def test_interrupted_calibration_reports_no_fit(folder, truth, capsys, monkeypat
     got = json.loads(capsys.readouterr().out)
     assert got["interrupted"] and got["fit"] is None
     assert got["best_so_far"]["values"] == {"sled.cd": 0.4}
+
+
+def test_cli_out_writes_the_fit_and_follows_the_force_rule(folder, truth, capsys, monkeypatch):
+    """``--out FILE``: the --json object with the calibration and scene files, written once
+    the fit is done; an existing file is refused (exit 2) before any run, unless --force."""
+    from skeleton_exudyn.cli.main import main
+    from skeleton_exudyn.studies import sweep
+
+    t60 = truth["p60"][0]
+    doc = _write(
+        folder,
+        "out.toml",
+        '[calibrate]\nscene = "scene.toml"\nbudget = 4\n[fit]\n'
+        '"sled.cd" = { low = 0.2, high = 0.6, start = 0.4 }\n'
+        f'[[target]]\npoint = "p60"\ntime = {t60}\nsd = 0.05\n',
+    )
+    result = folder / "fit.json"
+    assert main(["calibrate", str(doc), "--workers", "0", "--out", str(result), "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    written = json.loads(result.read_text())
+    assert written["calibration"] == str(doc) and written["scene"].endswith("scene.toml")
+    assert {k: v for k, v in written.items() if k not in ("calibration", "scene")} == printed
+    assert set(written["fitted"]) == {"sled.cd"}
+
+    runs = []
+    monkeypatch.setattr(sweep, "run_batch", lambda *a, **k: runs.append(a) or None)
+    before = result.read_bytes()
+    assert main(["calibrate", str(doc), "--workers", "0", "--out", str(result)]) == 2
+    assert "exists" in capsys.readouterr().err and runs == []
+    assert result.read_bytes() == before
+    monkeypatch.undo()
+    assert main(["calibrate", str(doc), "--workers", "0", "--out", str(result), "--force"]) == 0
+    assert json.loads(result.read_text())["fitted"] == printed["fitted"]
