@@ -36,10 +36,11 @@ expected. Layout (every table and key optional except ``scene.track``)::
 from __future__ import annotations
 
 import copy
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -51,6 +52,9 @@ from skeleton_exudyn.core.params import ATHLETE_PRESETS, RUNNER_LAWS, SledParams
 from skeleton_exudyn.core.sensors import SensorConfig
 from skeleton_exudyn.core.stepping import SledState
 from track_builder import files
+
+if TYPE_CHECKING:
+    from track_builder.spec import TrackSpec
 
 
 @dataclass(frozen=True)
@@ -397,15 +401,32 @@ def start_elevation(track: str, knobs: dict[str, float] | None = None) -> float 
     loading reports that as a scene error)."""
     import numpy as np
 
-    from track_builder.spec import load_spec
-    from track_builder.track import resolve_track_path
-
     try:
-        spec = load_spec(resolve_track_path(track), knobs=knobs or None)
+        spec = track_spec(track, knobs)
     except (ValueError, OSError):  # TrackSpecError is a ValueError
         return None
     table = np.asarray(spec.elevation, dtype=float)
     return float(np.interp(spec.station0, table[:, 0], table[:, 1]))
+
+
+def track_spec(track: str, knobs: dict[str, float] | None = None) -> TrackSpec:
+    """The parsed spec of a scene's track with its geometry knobs. The last few are kept in
+    this process, keyed by the spec file's path, size and modification time and the knobs
+    (not by the files the spec refers to), so that validating many scenes of one track, and
+    building a variant's track after validating its scene, parse the spec once (a rules
+    track's spec takes ~0.1 s of CPU). Raises TrackSpecError or OSError like ``load_spec``."""
+    from track_builder.track import resolve_track_path
+
+    path = resolve_track_path(track)
+    st = path.stat()
+    return _parsed_spec(str(path), tuple(sorted((knobs or {}).items())), st.st_size, st.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=8)
+def _parsed_spec(path: str, knobs: tuple, _size: int, _mtime_ns: int) -> TrackSpec:
+    from track_builder.spec import load_spec
+
+    return load_spec(Path(path), knobs=dict(knobs) or None)
 
 
 def _athlete(where: str, tab: dict[str, Any]) -> str | None:

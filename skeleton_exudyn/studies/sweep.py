@@ -237,10 +237,14 @@ def prepare_tracks(
     run's start on it (SceneError before anything is submitted). Returns the timing points'
     names (the union over the tracks, in station order of the first).
 
-    build_variants=False builds the first track only: the other geometry variants (a band
-    or a sweep over track knobs) are validated as specs here (their knobs, layout and timing
-    points, without the surface) and built by the workers in parallel, each run's start
-    checked there again on its own track."""
+    A geometry variant (``SweepRun.geometry``: a band, a sweep over track knobs) is not built
+    here: its run is checked on its scene's base track, and its track is built where it runs
+    (the workers, in parallel), its start checked there again. A rules track's knobs move its
+    timing points but add or remove none, so the names are the base track's.
+
+    build_variants=False builds the first track only: the other tracks of the scenes (a sweep
+    over ``scene.track``) are validated as specs here (their layout and timing points,
+    without the surface) and built by the workers."""
     from skeleton_exudyn.run.session import check_start_on_track, load_scene_track
 
     groups: dict[tuple, list[SweepRun]] = {}
@@ -264,13 +268,13 @@ def prepare_tracks(
 def _variant_timing_points(scene: Scene) -> list[tuple[str, float]]:
     """The timing points of a scene's track variant from its validated spec (SceneError for
     a knob the rules refuse), without building its sections."""
+    from skeleton_exudyn.run.scene import track_spec
     from track_builder.centerline import CenterLine
     from track_builder.errors import TrackSpecError
-    from track_builder.spec import load_spec
-    from track_builder.track import resolve_track_path, timing_points
+    from track_builder.track import timing_points
 
     try:
-        spec = load_spec(resolve_track_path(scene.track), knobs=scene.track_knobs)
+        spec = track_spec(scene.track, scene.track_knobs)
     except TrackSpecError as e:
         if e.field.startswith("track.") and e.field[6:] in scene.track_knobs:
             raise SceneError(str(scene.path or "<scene>"), e.field, e.expected, e.got) from e

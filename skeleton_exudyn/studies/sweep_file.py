@@ -22,7 +22,9 @@ Grid mode runs every combination of the axes' values; random and lhs draw ``samp
 of the unit hypercube (seeded ``numpy`` generator, or ``scipy.stats.qmc.LatinHypercube``) and
 map each coordinate through its axis's inverse distribution (a normal with bounds is truncated;
 a list axis picks one of its values). Every generated scene is validated by the scene parser
-before anything runs; errors name the sweep file and the field.
+before anything runs; errors name the sweep file and the field. Of a geometry variant (an axis
+``track.<knob>``) the knobs' names and ranges are checked here, and the spec of one variant in
+full; each variant's spec and layout are checked where its run runs (see :class:`SweepRun`).
 """
 
 from __future__ import annotations
@@ -39,7 +41,13 @@ from typing import Any
 import numpy as np
 
 from skeleton_exudyn.core.errors import SceneError
-from skeleton_exudyn.run.scene import Scene, load_scene, read_toml, scene_with_overrides
+from skeleton_exudyn.run.scene import (
+    Scene,
+    apply_overrides,
+    load_scene,
+    read_toml,
+    scene_with_overrides,
+)
 
 MODES = ("grid", "random", "lhs")
 DISTS = ("uniform", "normal", "loguniform")
@@ -108,11 +116,24 @@ class SweepSpec:
 
 @dataclass(frozen=True)
 class SweepRun:
-    """One run of a sweep: its overrides, the validated scene and its id (scene hash)."""
+    """One run of a sweep: its overrides, the validated scene and its id (scene hash).
+
+    ``geometry``: the run's track knobs (``{"track.c4_shift": 3.0}``) when it runs on a
+    geometry variant of its scene's track. Their names and ranges are checked with the
+    scene, which keeps the base track (its ``track_knobs``); the variant's spec is parsed,
+    its layout checked and its track built where the run runs (:meth:`resolved_scene`), so that
+    the variants of a band are built by the workers in parallel, not here one after another.
+    """
 
     run_id: str
     overrides: dict
     scene: Scene
+    geometry: dict = field(default_factory=dict)
+
+    def resolved_scene(self) -> Scene:
+        """The scene this run runs: ``scene`` with ``geometry`` applied and validated again
+        (the variant's spec is parsed here; SceneError if its rules refuse it)."""
+        return scene_with_overrides(self.scene, self.geometry) if self.geometry else self.scene
 
 
 def load_sweep(path: str | Path) -> SweepSpec:
@@ -319,20 +340,47 @@ def make_runs(
     where = where or str(base.path or "<scene>")
     runs: list[SweepRun] = []
     seen: set[str] = set()
+    checked_variant = False
     for ov in overrides:
         ov = {k: _plain(v) for k, v in ov.items()}
+        geometry = {k: v for k, v in ov.items() if k.split(".")[0] == "track"}
         try:
-            scene = scene_with_overrides(base, ov)
+            scene = scene_with_overrides(base, {k: v for k, v in ov.items() if k not in geometry})
+            raw = _check_geometry(scene, geometry)
+            if geometry and not checked_variant:  # one variant in full: its spec and layout
+                scene_with_overrides(scene, geometry)
+                checked_variant = True
         except SceneError as e:
             fld = e.field if e.field in ov else _first_prefix(e.field, ov)
             raise SweepError(
                 where, f"axes.{fld}", f"a value the scene accepts ({e.field}: {e.expected})", e.got
             ) from e
-        rid = run_id(scene)
+        rid = _hash_run(raw, scene.track)
         if rid not in seen:
             seen.add(rid)
-            runs.append(SweepRun(rid, ov, scene))
+            runs.append(SweepRun(rid, ov, scene, geometry))
     return runs
+
+
+def _check_geometry(scene: Scene, geometry: Mapping[str, Any]) -> dict[str, Any]:
+    """The raw scene with the track knobs ``geometry`` applied, their names and ranges
+    checked by the rules (SceneError naming ``track.<knob>``); the variant's spec is not
+    parsed here (see :class:`SweepRun`)."""
+    from track_builder.errors import TrackSpecError
+    from track_builder.rules import check_knobs
+
+    if not geometry:
+        return scene.raw
+    raw = apply_overrides(scene.raw, geometry)
+    where = str(scene.path or "<scene>")
+    table = raw.get("track")
+    if not isinstance(table, dict):
+        raise SceneError(where, "track", "a table of geometry knobs", table)
+    try:
+        check_knobs(table, where)
+    except TrackSpecError as e:
+        raise SceneError(where, e.field, e.expected, e.got) from e
+    return raw
 
 
 def _first_prefix(fieldname: str, ov: Mapping[str, Any]) -> str:
@@ -350,6 +398,10 @@ def run_id(scene: Scene) -> str:
     """Hash of everything that defines a run: the scene's fields after overrides, with its
     track resolved (16 hex digits of sha256). Independent of where the scene file lies, so a
     sweep folder resumes after the project moved."""
-    doc = {"scene": scene.raw, "track": scene.track}
+    return _hash_run(scene.raw, scene.track)
+
+
+def _hash_run(raw: Mapping[str, Any], track: str) -> str:
+    doc = {"scene": raw, "track": track}
     text = json.dumps(doc, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]

@@ -13,7 +13,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from skeleton_exudyn.run.scene import Scene
+from skeleton_exudyn.run.scene import Scene, track_spec
 from skeleton_exudyn.studies.sweep_file import SweepRun
 
 _TRACKS: collections.OrderedDict[tuple, Any] = collections.OrderedDict()
@@ -27,16 +27,23 @@ def track_key(scene: Scene) -> tuple:
     return (scene.track, tuple(sorted(scene.track_knobs.items())))
 
 
-def worker_track(scene: Scene):
+def worker_track(scene: Scene, variant: bool = False):
     """The track of a scene, loaded once per process (from the on-disk cache, built only if
-    absent) with its closest-point surface ready; later runs reuse it (the last few kept)."""
+    absent) with its closest-point surface ready; later runs reuse it (the last few kept).
+
+    variant=True: a geometry variant of a sweep (see ``SweepRun.geometry``), built here from
+    the spec its scene's validation parsed and kept out of the on-disk cache (a band samples
+    hundreds of variants, ~270 MB each with the surface's table, each used once)."""
     key = track_key(scene)
     with _LOCK:
         tr = _TRACKS.get(key)
         if tr is None:
-            from track_builder.track import load_track
+            from track_builder.track import build_track, load_track
 
-            tr = load_track(scene.track, progress=False, knobs=scene.track_knobs)
+            if variant:
+                tr = build_track(track_spec(scene.track, scene.track_knobs), progress=False)
+            else:
+                tr = load_track(scene.track, progress=False, knobs=scene.track_knobs)
             tr.surface  # noqa: B018  (built once here, not in the first run)
             _TRACKS[key] = tr
             while len(_TRACKS) > _TRACKS_KEPT:
@@ -67,14 +74,15 @@ def execute_run(run: SweepRun, log_dir: str | None, timing_points: Sequence[str]
     t0, started = time.perf_counter(), time.time()
     row: dict[str, Any] = {"run_id": run.run_id, **run.overrides}
     try:
-        track = worker_track(run.scene)
-        check_start_on_track(run.scene, track)
+        scene = run.resolved_scene()  # a geometry variant's spec is parsed and checked here
+        track = worker_track(scene, variant=bool(run.geometry))
+        check_start_on_track(scene, track)
         if log_dir is not None:
             Path(log_dir).mkdir(parents=True, exist_ok=True)
             # the sweep's own logs folder (a foreign folder was refused): a run redone after
             # an interruption replaces its own earlier log
             r = run_scene(
-                run.scene,
+                scene,
                 out=Path(log_dir) / f"{run.run_id}.npz",
                 track=track,
                 progress=False,
@@ -82,7 +90,7 @@ def execute_run(run: SweepRun, log_dir: str | None, timing_points: Sequence[str]
             )
         else:
             with tempfile.TemporaryDirectory(prefix="skeleton-run-", dir=_scratch()) as tmp:
-                r = run_scene(run.scene, out=Path(tmp) / "run.npz", track=track, progress=False)
+                r = run_scene(scene, out=Path(tmp) / "run.npz", track=track, progress=False)
             r["log"] = ""
         row.update(_result_fields(r, timing_points))
         row["error"] = ""

@@ -100,7 +100,9 @@ def test_shipped_park_city_band_is_valid():
     from dataclasses import replace
 
     runs = expand(replace(spec, samples=5))  # every sampled scene validated
-    assert len(runs) == 5 and all(r.scene.track_knobs for r in runs)
+    assert len(runs) == 5 and all(r.geometry and not r.scene.track_knobs for r in runs)
+    knobs = runs[0].resolved_scene().track_knobs  # the variant's spec, parsed where it runs
+    assert knobs == {k.split(".", 1)[1]: v for k, v in runs[0].geometry.items()}
 
 
 def test_small_real_band_on_a_short_incline(tmp_path):

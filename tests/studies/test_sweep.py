@@ -297,19 +297,27 @@ def test_a_run_that_kills_its_worker_is_tried_once_more_then_recorded(tmp_path, 
 
 @pytest.mark.slow  # builds a Park City variant (minutes on a loaded machine)
 def test_track_variants_are_left_to_the_workers(tmp_path, monkeypatch):
-    """On a cluster the driver builds the first track only: the other geometry variants are
-    validated as specs (their timing points from the profile line) and built by the workers;
-    the names match those of the built tracks, and a knob the rules refuse is still refused
-    before anything runs."""
-    from skeleton_exudyn.run.scene import load_scene
+    """The driver builds the base track only: geometry variants are checked by range there
+    and built where their runs run (here: in-process, as on a worker), out of the on-disk
+    cache; the base track's timing point names are the variant's."""
+    from skeleton_exudyn.run.scene import load_scene, track_spec
     from skeleton_exudyn.studies.sweep import prepare_tracks
     from skeleton_exudyn.studies.sweep_file import make_runs
+    from skeleton_exudyn.studies.sweep_worker import execute_run
     from track_builder import cache
+    from track_builder.centerline import CenterLine
+    from track_builder.track import timing_points
 
     monkeypatch.setenv("SKELETON_CACHE", str(tmp_path / "cache"))
     base = load_scene(SCENES / "park_city_autopilot.toml")
-    runs = make_runs(base, [{"track.c4_shift": x} for x in (-10.0, 0.0, 15.0)])
+    ov = [{"track.c4_shift": x, "scene.duration": 0.5} for x in (-10.0, 0.0, 15.0)]
+    runs = make_runs(base, ov)
     names = prepare_tracks(runs, build_variants=False)
-    assert len(cache.list_entries()) == 1  # the first variant only
+    assert len(cache.list_entries()) == 1  # the base track only
     assert "C4 in" in names
-    assert set(prepare_tracks(runs[2:3])) == set(names)  # the variant built: the same names
+    variant = runs[2].resolved_scene()
+    spec = track_spec(variant.track, variant.track_knobs)
+    assert {n for n, _ in timing_points(spec, CenterLine(spec))} == set(names)
+    row = execute_run(runs[2], None, names)
+    assert row["stop_reason"] == "time_limit", row["error"]
+    assert len(cache.list_entries()) == 1  # the variant was not stored
