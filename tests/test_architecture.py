@@ -36,9 +36,9 @@ LAYERS = (
 )
 
 
-def module_name(path: Path) -> str:
-    """Dotted module name of a source file under ROOT (a package's ``__init__`` is the package)."""
-    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+def module_name(path: Path, root: Path = ROOT) -> str:
+    """Dotted module name of a source file under root (a package's ``__init__`` is the package)."""
+    parts = list(path.relative_to(root).with_suffix("").parts)
     if parts[-1] == "__init__":
         parts.pop()
     return ".".join(parts)
@@ -50,19 +50,24 @@ def _is_type_checking(test: ast.expr) -> bool:
     return name == "TYPE_CHECKING"
 
 
-def imports_of(path: Path) -> set[str]:
-    """Every module a source file imports (absolute names; relative imports resolved)."""
-    name = module_name(path)
+def imports_of(path: Path, *, typing: bool = False, root: Path = ROOT) -> set[str]:
+    """Every module a source file imports (absolute names; relative imports resolved);
+    imports under ``if TYPE_CHECKING:`` only with ``typing``."""
+    name = module_name(path, root)
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     found: set[str] = set()
     tree = ast.parse(path.read_text(), str(path))
-    typing_only = {
-        id(n)
-        for block in ast.walk(tree)
-        if isinstance(block, ast.If) and _is_type_checking(block.test)
-        for stmt in block.body
-        for n in ast.walk(stmt)
-    }
+    typing_only = (
+        set()
+        if typing
+        else {
+            id(n)
+            for block in ast.walk(tree)
+            if isinstance(block, ast.If) and _is_type_checking(block.test)
+            for stmt in block.body
+            for n in ast.walk(stmt)
+        }
+    )
     for node in ast.walk(tree):
         if id(node) in typing_only:
             continue
@@ -202,7 +207,7 @@ def test_relative_imports_are_resolved() -> None:
 
 def test_imports_for_annotations_only_are_not_dependencies() -> None:
     # centerline and assembly name TrackSpec in annotations only; at run time they import
-    # nothing of spec, which builds a CenterLine to validate a layout
+    # nothing of spec (the layout check that builds a CenterLine is track_builder.layout)
     for name in ("centerline.py", "assembly.py"):
         imported = imports_of(ROOT / "track_builder" / name)
         assert "track_builder.spec" not in imported
@@ -211,3 +216,45 @@ def test_imports_for_annotations_only_are_not_dependencies() -> None:
             for n in ast.walk(ast.parse((ROOT / "track_builder" / name).read_text()))
             if isinstance(n, ast.ImportFrom) and n.module == "spec"
         }
+
+
+def package_graph(root: Path, package: str, *, typing: bool) -> dict[str, set[str]]:
+    """Module -> the modules of ``package`` (under ``root``) it imports; imports for
+    annotations only (``if TYPE_CHECKING:``) counted with ``typing``."""
+    mods = {
+        module_name(p, root): imports_of(p, typing=typing, root=root)
+        for p in sorted((root / package).rglob("*.py"))
+    }
+    return {
+        m: {i for i in imp if i in mods and i != m and not m.startswith(i + ".")}
+        for m, imp in mods.items()
+    }
+
+
+def test_no_import_cycles_inside_track_builder_counting_annotations() -> None:
+    # inside track_builder an import for annotations only counts too: a module that needs
+    # another's type while that one needs it at run time is one concern cut in two (the
+    # spec parser checked layouts with centerline/assembly, which name TrackSpec)
+    graph = package_graph(ROOT, "track_builder", typing=True)
+    assert find_cycle(graph) is None, " -> ".join(find_cycle(graph) or [])
+
+
+def test_the_annotation_rule_finds_the_old_spec_centerline_cycle(tmp_path: Path) -> None:
+    pkg = tmp_path / "track_builder"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "spec.py").write_text(
+        "def check_layout(spec):\n    from .centerline import CenterLine\n\n"
+        "    return CenterLine(spec)\n"
+    )
+    (pkg / "centerline.py").write_text(
+        "from typing import TYPE_CHECKING\n\nif TYPE_CHECKING:\n    from .spec import TrackSpec\n"
+        "\n\nclass CenterLine:\n    def __init__(self, spec: TrackSpec) -> None:\n"
+        "        self.spec = spec\n"
+    )
+    assert find_cycle(package_graph(tmp_path, "track_builder", typing=False)) is None
+    assert find_cycle(package_graph(tmp_path, "track_builder", typing=True)) == [
+        "track_builder.centerline",
+        "track_builder.spec",
+        "track_builder.centerline",
+    ]

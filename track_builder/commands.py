@@ -77,10 +77,10 @@ def cmd_build(args: argparse.Namespace) -> int:
 
 def cmd_info(args: argparse.Namespace) -> int:
     """Describe a track spec from its profile line (no sections, no mesh built)."""
-    from track_builder.spec import load_spec
+    from track_builder.layout import load_checked_spec
     from track_builder.track import describe, resolve_track_path
 
-    spec = load_spec(resolve_track_path(args.track))
+    spec = load_checked_spec(resolve_track_path(args.track))
     d = describe(spec)
     _emit(args, d, _fmt_summary(d))
     return 0

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from track_builder.errors import FieldError
+from track_builder.fields import Fields
 
 try:  # Python >= 3.11
     import tomllib
@@ -182,13 +183,8 @@ def expect_type(
     error: type[FieldError] = InputFileError,
 ) -> Any:
     """``value`` if it is of ``types`` (a bool is not a number), else ``error(file, field,
-    expected, got)``: the type check of every JSON/TOML field the project reads."""
-    types = types if isinstance(types, tuple) else (types,)
-    if isinstance(value, bool) and bool not in types:
-        raise error(str(file), field, expected, value)
-    if not isinstance(value, types):
-        raise error(str(file), field, expected, value)
-    return value
+    expected, got)`` (:meth:`track_builder.fields.Fields.of_type`)."""
+    return Fields(str(file), error).of_type(field, value, types, expected)
 
 
 # ------------------------------------------------------------------------------ writing

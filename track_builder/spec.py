@@ -50,6 +50,10 @@ relative to the spec file. ``frames`` picks and orders the frames used (default:
 
 Every problem raises :class:`~track_builder.errors.TrackSpecError` naming the file, the field
 (``segment[3].radius``, segments counted from 0) and what was expected, before anything is built.
+The parser checks the file's fields; the layout (the number of sections, a centre line that
+does not run into itself) is checked on the parsed spec by
+:func:`track_builder.layout.check_layout` (:func:`track_builder.layout.load_checked_spec`
+does both), which needs the assembled centre line and so sits above this module.
 """
 
 from __future__ import annotations
@@ -66,6 +70,7 @@ import numpy as np
 
 from .banking import default_clothoid_length
 from .errors import TrackSpecError, clip_text, is_number_text
+from .fields import Fields, is_finite_number
 from .files import read_input_text, read_toml
 
 N_MARKED = 20  # marked points per video frame (thesis section 2.1.2)
@@ -79,13 +84,8 @@ MAX_GRADE = 0.5
 #   surface arrays, so 50 000 sections (about 2.3 times Park City's 21 700) is ~0.6 GB.
 #   A track needing more sets [track] max_sections.
 MAX_SECTIONS = 50_000
-# - and at least 3 sections: the surface's derivatives along the track come from three-point
-#   stencils (a one- or two-section track has none; 3 sections are 0.2 m of straight).
-MIN_SECTIONS = 3
-# - the centre line may not come within this distance of itself (in 3D: a helix's turns may
-#   lie above each other) away from the same place: the outer width of a curve section with
-#   its walls is about 3 m.
-LAYOUT_CLEARANCE = 3.0  # m
+# (the least sections and the clearance of the centre line from itself are checked on the
+# parsed spec, by :func:`track_builder.layout.check_layout`, which builds its centre line)
 
 _TRACK_KEYS = {
     "name",
@@ -167,6 +167,7 @@ class TrackSpec:
     elevation: tuple[tuple[float, float], ...]
     timing: tuple[tuple[str, float], ...]
     max_roll_rate: float = 1.5  # rad/s, bound of the default clothoid rule
+    max_sections: int = MAX_SECTIONS  # the most sections it may be built of (track.layout)
     knobs: dict = field(default_factory=dict, compare=False)  # geometry knobs (rules tracks)
 
     @property
@@ -211,22 +212,20 @@ class TrackSpec:
         return json.dumps(self.normalized(), sort_keys=True, separators=(",", ":"))
 
 
-def _is_num(v: object) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
 class _Checker:
+    """The spec's checks of a table's keys, on the one field checker (:mod:`.fields`)."""
+
     def __init__(self, file: str) -> None:
         self.file = file
+        self.f = Fields(file, TrackSpecError)
 
     def fail(self, fld: str, expected: str, got: object = None, *, show: bool = True):
         if show:
-            raise TrackSpecError(self.file, fld, expected, got)
-        raise TrackSpecError(self.file, fld, expected)
+            self.f.fail(fld, expected, got)
+        self.f.fail(fld, expected)
 
     def keys(self, table: object, allowed: set[str], where: str) -> dict:
-        if not isinstance(table, dict):
-            self.fail(where, "a table", table)
+        self.f.table(where, table)
         for k in table:
             if k not in allowed:
                 self.fail(
@@ -249,13 +248,7 @@ class _Checker:
             if required:
                 self.fail(fld, "a number (missing)", show=False)
             return default
-        v = table[key]
-        cond = " > 0" if positive else ""
-        if not _is_num(v):
-            self.fail(fld, f"a number{cond}", v)
-        if positive and v <= 0:
-            self.fail(fld, f"a number{cond}", v)
-        return float(v)
+        return self.f.positive(fld, table[key]) if positive else self.f.number(fld, table[key])
 
     def string(
         self,
@@ -276,10 +269,10 @@ class _Checker:
                 )
             return None
         v = table[key]
-        if not isinstance(v, str) or not v:
-            self.fail(fld, "a non-empty string" if not choices else f"one of {list(choices)}", v)
-        if choices and v not in choices:
-            self.fail(fld, f"one of {list(choices)}", v)
+        if choices:
+            return self.f.choice(fld, v, choices)
+        if not self.f.string(fld, v):
+            self.fail(fld, "a non-empty string", v)
         return v
 
 
@@ -327,7 +320,7 @@ def parse_spec(
         c.fail("track.max_sections", "an integer >= 2", max_sections)
     max_rate = c.number(t, "max_roll_rate", "track", positive=True, default=1.5)
     origin = t.get("origin", [0.0, 0.0])
-    if not (isinstance(origin, list) and len(origin) == 2 and all(map(_is_num, origin))):
+    if not (isinstance(origin, list) and len(origin) == 2 and all(map(is_finite_number, origin))):
         c.fail("track.origin", "a list of two numbers [X, Y]", origin)
 
     # segments
@@ -473,61 +466,10 @@ def parse_spec(
         elevation=elev,
         timing=tuple(timing),
         max_roll_rate=max_rate,
+        max_sections=max_sections,
         knobs=dict(knobs or {}),
     )
-    _check_size_and_layout(c, spec, max_sections)
     return spec
-
-
-def _check_size_and_layout(c: _Checker, spec: TrackSpec, max_sections: int) -> None:
-    """Refuse a track with more sections than ``max_sections`` and a centre line that passes
-    within LAYOUT_CLEARANCE of itself (away from the same place)."""
-    from scipy.spatial import cKDTree
-
-    from .assembly import CURVE_SECTIONS, STRAIGHT_SPACING
-    from .centerline import CenterLine
-
-    n = 1 + sum(
-        CURVE_SECTIONS if g.kind == "curve" else max(round(g.length / STRAIGHT_SPACING), 1)
-        for g in spec.segments
-    )
-    if n < MIN_SECTIONS:
-        c.fail(
-            "segment",
-            f"a track of at least {MIN_SECTIONS} sections (this one has {n}: "
-            f"{spec.length:g} m; at least {(MIN_SECTIONS - 1) * STRAIGHT_SPACING:g} m of "
-            "straight, or a curve)",
-            show=False,
-        )
-    if n > max_sections:
-        c.fail(
-            "track.max_sections",
-            f"a track of at most {max_sections} sections (this one needs {n}: "
-            f"{spec.length:g} m; set [track] max_sections to build it, ~12 kB per section)",
-            show=False,
-        )
-    line = CenterLine(spec, smooth_elevation=False)
-    step = 0.5  # m between plan points
-    st = np.linspace(spec.station0, spec.station_end, max(int(spec.length / step), 2) + 1)
-    # 3D (a helix's turns lie apart in height), the table's linear elevation is close enough
-    xy = np.column_stack([line.xy(st), line.table_elevation(st)])
-    pairs = cKDTree(xy).query_pairs(LAYOUT_CLEARANCE, output_type="ndarray")
-    if len(pairs):
-        # within the neighbourhood the line is near itself anyway: only points farther apart
-        # along the line than a half-turn of the clearance circle count
-        far = np.abs(st[pairs[:, 0]] - st[pairs[:, 1]]) > math.pi * LAYOUT_CLEARANCE
-        pairs = pairs[far]
-    if len(pairs):
-        d = np.linalg.norm(xy[pairs[:, 0]] - xy[pairs[:, 1]], axis=1)
-        i, j = pairs[int(np.argmin(d))]
-        k1, k2 = (int(line.segment_index(np.array([st[m]]))[0]) for m in (i, j))
-        c.fail(
-            f"segment[{max(k1, k2)}]",
-            f"a layout whose centre line stays {LAYOUT_CLEARANCE:g} m from itself (it crosses "
-            "or runs into itself)",
-            f"station {st[i]:.1f} m (segment[{k1}]) {d.min():.2f} m from station {st[j]:.1f} m "
-            f"(segment[{k2}])",
-        )
 
 
 def _elevation_table(c: _Checker, data: dict) -> tuple[tuple[float, float], ...]:
@@ -543,7 +485,7 @@ def _elevation_table(c: _Checker, data: dict) -> tuple[tuple[float, float], ...]
             show=table is not None,
         )
     for j, row in enumerate(table):
-        if not (isinstance(row, list) and len(row) == 2 and all(map(_is_num, row))):
+        if not (isinstance(row, list) and len(row) == 2 and all(map(is_finite_number, row))):
             c.fail(f"elevation.table[{j}]", "a pair [station, elevation] of numbers", row)
         if j and row[0] <= table[j - 1][0]:
             c.fail(

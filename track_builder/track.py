@@ -22,8 +22,9 @@ from .cache import load_derived, load_entry, store_derived, store_entry
 from .centerline import CenterLine, CurveInfo, curve_roll_rate, max_roll_rate
 from .errors import TrackSpecError
 from .grid import SectionGrid
+from .layout import load_checked_spec
 from .sections import N_POINTS, equilibrium_point, equilibrium_u_many
-from .spec import TrackSpec, load_spec
+from .spec import TrackSpec
 
 BUILDER_VERSION = f"{__version__}+geom10"  # bump whenever the built geometry changes
 TRACKS_DIR = Path(__file__).parent / "tracks"
@@ -321,7 +322,7 @@ def load_track(
     exists and use_cache is True. ``knobs`` set the geometry knobs of a track generated
     from rules (see track_builder.rules). Raises TrackSpecError for a bad spec before building.
     """
-    spec = load_spec(resolve_track_path(name_or_path), knobs=knobs)
+    spec = load_checked_spec(resolve_track_path(name_or_path), knobs=knobs)
     h = spec_hash(spec)
     t0 = time.perf_counter()
     if use_cache:

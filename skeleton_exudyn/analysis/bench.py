@@ -38,7 +38,7 @@ import numpy as np
 
 from skeleton_exudyn.core.errors import PhysicsError
 from skeleton_exudyn.core.params import G, SledParams
-from skeleton_exudyn.run.scene import SolverSpec, StartSpec
+from skeleton_exudyn.core.specs import SolverSpec, StartSpec
 
 CURVE_SPEED = 25.0
 CURVE_STATION = 150.0  # m, inside the banked_curve arc

@@ -49,6 +49,7 @@ import numpy as np
 
 from skeleton_exudyn.core.errors import SceneError
 from skeleton_exudyn.run.scene import Scene, load_scene, read_toml, scene_with_overrides
+from track_builder.fields import Fields
 
 CALIB_KEYS = {"scene", "budget", "scheduler"}
 FD_STEP = 0.05  # forward-difference step, share of each parameter's range
@@ -275,9 +276,7 @@ MIN_RELATIVE_SD = 1e-6
 
 
 def _number(where: str, fld: str, v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise CalibrationError(where, fld, "a finite number", v)
-    return float(v)
+    return Fields(where, CalibrationError).number(fld, v)
 
 
 def _num_or_nan(v: Any) -> float:

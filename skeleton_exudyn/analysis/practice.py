@@ -12,7 +12,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -35,7 +34,7 @@ from skeleton_exudyn.core.stepping import SledState
 from skeleton_exudyn.run.history import best_run, history_path
 from skeleton_exudyn.run.results import at_stations
 from skeleton_exudyn.run.runlog import RunLog, read_runlog
-from track_builder.files import temp_name
+from track_builder.files import commit, temp_name
 
 BEST = "best"
 
@@ -100,7 +99,7 @@ def reference_log(scene: Any, track: Any, *, progress: bool = False) -> RunLog:
     tmp = temp_name(path, "part.npz")  # a fresh name the writer claims exclusively
     try:
         run_scene(auto, out=tmp, progress=progress, track=track)
-        os.replace(tmp, path)  # the program's own cache entry
+        commit(tmp, path, replace=True)  # the program's own cache entry
     finally:
         tmp.unlink(missing_ok=True)
     return read_runlog(path)

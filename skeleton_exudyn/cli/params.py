@@ -19,7 +19,7 @@ def params_report(scene_path: str | None) -> dict[str, Any]:
     """The table for a scene file (or the defaults) as one JSON-able object."""
     if scene_path is None:
         params, env, z0, athlete, set_by = SledParams(), Environment(), None, None, {}
-        contact = (2.8e5, 2000.0)
+        solver = None  # the defaults
         head: dict[str, Any] = {"scene": None, "track": None, "start_elevation": None}
     else:
         from skeleton_exudyn.run.scene import load_scene
@@ -31,15 +31,14 @@ def params_report(scene_path: str | None) -> dict[str, Any]:
             scene.start_elevation,
             scene.athlete,
         )
-        contact = (scene.solver.contact_stiffness, scene.solver.contact_damping)
+        solver = scene.solver
         set_by = _set_by(scene.raw, athlete)
         head = {"scene": str(scene.path), "track": scene.track, "start_elevation": z0}
     table = parameter_table(
         params,
         environment=env,
         start_elevation=z0,
-        contact_stiffness=contact[0],
-        contact_damping=contact[1],
+        solver=solver,
         athlete=athlete,
         set_by=set_by,
     )

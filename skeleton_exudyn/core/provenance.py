@@ -62,6 +62,7 @@ from typing import Any
 
 from skeleton_exudyn.core.environment import Environment
 from skeleton_exudyn.core.params import CDA_SOURCED, SledParams
+from skeleton_exudyn.core.specs import SolverSpec
 
 
 @dataclass(frozen=True)
@@ -387,18 +388,19 @@ def parameter_table(
     *,
     environment: Environment | None = None,
     start_elevation: float | None = None,
-    contact_stiffness: float = 2.8e5,
-    contact_damping: float = 2000.0,
+    solver: SolverSpec | None = None,
     athlete: str | None = None,
     set_by: dict[str, str] | None = None,
 ) -> list[dict[str, Any]]:
     """Entries ``name, value, unit, range, source, tuned, set`` for the resolved values.
 
+    ``solver`` : the run's solver settings (their contact law; None: the defaults).
     ``set`` says where the value comes from: ``set_by`` per dotted name (e.g. "scene",
     "athlete preset", "thesis preset"), else "default".
     """
     set_by = set_by or {}
     env = environment or Environment()
+    solver = solver or SolverSpec()
     values: dict[str, Any] = {
         "athlete.preset": athlete or "men",  # the defaults are the men's body
         "environment.temperature": None if env.air_density is not None else env.temperature,
@@ -409,8 +411,8 @@ def parameter_table(
         ),
         "environment.air_density": params.air_density,
         "sled.frontal_area": params.area,
-        "solver.contact_stiffness": contact_stiffness,
-        "solver.contact_damping": contact_damping,
+        "solver.contact_stiffness": solver.contact_stiffness,
+        "solver.contact_damping": solver.contact_damping,
     }
     out = []
     for p in PROVENANCE:

@@ -4,7 +4,7 @@ A stepper owns one sled on one track. ``reset()`` puts it at the scene's start s
 (position corrected onto the contacts, velocity projected, section 4.3.1) and returns that
 state; ``step(m_alpha, m_hs)`` advances it by one fixed ``dt`` with the two steering
 moments held constant over the step and returns the new state with the step's
-diagnostics. A stepper raises :class:`skeleton_exudyn.errors.PhysicsError` (or a subclass)
+diagnostics. A stepper raises :class:`skeleton_exudyn.core.errors.PhysicsError` (or a subclass)
 when the run cannot go on; it never returns NaN.
 
 Units: SI; angles in radians. Frames: N inertial (Z up), B body (x' forward, y' left,

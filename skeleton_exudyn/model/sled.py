@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from skeleton_exudyn.core.params import RUNNER_LAWS, G, SledParams
+from skeleton_exudyn.core.specs import SolverSpec, StartSpec
 from skeleton_exudyn.model.kernels import (
     B_DIST,
     B_FORCE,
@@ -165,8 +166,8 @@ class SledModel:
         *,
         contact: str = "compliant",
         surface_mode: str = "smooth",
-        contact_stiffness: float = 2.8e5,
-        contact_damping: float = 2000.0,
+        contact_stiffness: float = SolverSpec.contact_stiffness,
+        contact_damping: float = SolverSpec.contact_damping,
         mesh=None,
     ) -> None:
         if contact not in ("compliant", "bilateral"):
@@ -562,7 +563,7 @@ def _track_rotation_rate(surface, s: float, w: float, speed: float) -> np.ndarra
     return omega_s * ds_dt
 
 
-def initial_state(model: SledModel, surface, start) -> tuple[np.ndarray, np.ndarray]:
+def initial_state(model: SledModel, surface, start: StartSpec) -> tuple[np.ndarray, np.ndarray]:
     """Initial (q0, qd0) (8,) at ``start`` (StartSpec), section 4.3.1.
 
     The centre of mass is put c above the surface point at (start.station, start.lateral),
@@ -573,7 +574,7 @@ def initial_state(model: SledModel, surface, start) -> tuple[np.ndarray, np.ndar
     of the track frame along s (zero on a straight, v / R about the curve axis in an arc),
     is projected (pseudo-inverse) onto C_q qd = 0, e . e_dot = 0.
     """
-    if getattr(start, "state", None) is not None:
+    if start.state is not None:
         return given_state(model, start.state)
     from skeleton_exudyn.model.kinematics import from_matrix, g_global
 

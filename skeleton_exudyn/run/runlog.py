@@ -158,7 +158,7 @@ def point_latest(latest: Path, log: Path) -> None:
     try:
         tmp = temp_name(latest, "link")
         os.symlink(log.name, tmp)  # fails on an existing name: never through a link
-        os.replace(tmp, latest)
+        commit(tmp, latest, replace=True)
     except OSError:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
@@ -469,7 +469,7 @@ class RunLogWriter:
                     raise OutputError(
                         f"{self.path}: another run is writing this log now; refusing to replace it"
                     )
-                os.replace(tmp, self.path)
+                commit(tmp, self.path, replace=True)
             else:
                 self._claim(tmp)
         except BaseException as e:
@@ -554,7 +554,7 @@ class RunLogWriter:
                     result=_json_array(self.result),
                     **self.arrays(),
                 )
-            os.replace(tmp, self.path)  # the writer's own file (its lock held until here)
+            commit(tmp, self.path, replace=True)  # the writer's own file (its lock held until here)
         except BaseException as e:
             _unlink_quietly(tmp)  # the segmented log (every row) stays as it was
             if isinstance(e, OSError):

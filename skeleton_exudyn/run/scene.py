@@ -36,10 +36,10 @@ expected. Layout (every table and key optional except ``scene.track``)::
 from __future__ import annotations
 
 import copy
-from collections.abc import Mapping
-from dataclasses import dataclass, field, fields, replace
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -49,63 +49,17 @@ from skeleton_exudyn.core.environment import Environment
 from skeleton_exudyn.core.errors import SceneError
 from skeleton_exudyn.core.params import ATHLETE_PRESETS, RUNNER_LAWS, SledParams
 from skeleton_exudyn.core.sensors import SensorConfig
-from skeleton_exudyn.core.stepping import SledState
+from skeleton_exudyn.core.specs import (
+    REFERENCE_OPTIONS,
+    SolverSpec,
+    StartSpec,
+    StopSpec,
+)
 from track_builder import files
+from track_builder.errors import FieldError
+from track_builder.fields import Fields, renamed
 
-
-@dataclass(frozen=True)
-class StartSpec:
-    """Initial state (section 4.3.1).
-
-    station : m along the profile line.  speed : m/s along the track direction.
-    lateral : m, + left, across the section from the profile line.
-    heading : rad, yaw relative to the track direction (+ left).
-    state : a full state (SledState) to start from instead of the one built from the four
-        numbers above (section practice from a logged run); ``station`` is then its station.
-    """
-
-    station: float = 35.0
-    speed: float = 40.0 / 3.6
-    lateral: float = 0.0
-    heading: float = 0.0
-    state: SledState | None = None
-
-
-@dataclass(frozen=True)
-class SolverSpec:
-    """Integrator and contact settings.
-
-    backend : "exudyn" (product) or "reference" (thesis section 3.5.1).
-    dt : fixed step, s.  rho_inf : spectral radius at infinity of generalized-alpha.
-    contact : "compliant" (one-sided spring-damper runners) or "bilateral" (thesis constraints).
-    surface : "smooth" (bicubic surface, closest point) or "centroid" (thesis nearest centroid).
-    contact_stiffness : N/m per runner end.  contact_damping : N s/m per runner end.
-    friction_lambda : "last_step" or "iterate": which normal force friction uses (bilateral).
-    newton_tol : Exudyn's relative Newton tolerance (residual reduction per step).
-    newton : "full" (Jacobian every iteration) or "modified" (Jacobian kept while Newton
-    converges). max_iterations : Newton iterations per step.
-
-    The defaults (full Newton, 1e-4) come from a convergence study on the full Park City
-    descent at dt = 0.01 (autopilot in the loop), both contact modes: the position error
-    against dt = 0.001 was 0.192 m (compliant) and 0.228 m (bilateral) at 1e-4 against 0.193
-    and 0.230 m at 1e-8; the runs at 1e-4 and 1e-8 differ by at most 0.7 and 1.3 mm
-    (below 1 % of the time-step error) and finish 0.02 / 0.05 ms apart, with 2.0 / 1.8
-    instead of 4.5 / 3.2 Newton iterations per step; at 1e-3 the difference grows to 125 /
-    81 mm. Modified Newton at 1e-4 was 12 mm off (compliant).
-    """
-
-    backend: str = "exudyn"
-    dt: float = 0.01
-    rho_inf: float = 0.0
-    contact: str = "compliant"
-    surface: str = "smooth"
-    contact_stiffness: float = 2.8e5
-    contact_damping: float = 2000.0
-    friction_lambda: str = "last_step"
-    newton_tol: float = 1e-4
-    newton: str = "full"
-    max_iterations: int = 25
-    extra: dict = field(default_factory=dict)
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -133,14 +87,6 @@ class InputSpec:
             "clip": self.clip,
             "autopilot": dict(self.autopilot),
         }
-
-
-@dataclass(frozen=True)
-class StopSpec:
-    """Stop conditions besides the time limit: finish line, distance from the ice (m)."""
-
-    at_finish: bool = True
-    max_gap: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -176,48 +122,24 @@ class Scene:
     ) -> Scene:
         """A copy with command-line overrides applied (validated like the file's values)."""
         where = str(self.path or "<command line>")
-        solver = self.solver
-        if backend is not None:
-            _choice(where, "solver.backend", backend, BACKENDS)
-            solver = replace(solver, backend=backend)
-        if dt is not None:
-            solver = replace(solver, dt=_step(where, "solver.dt", dt))
-        if contact is not None:
-            _choice(where, "solver.contact", contact, CONTACTS)
-            solver = replace(solver, contact=contact)
+        changes = {"backend": backend, "dt": dt, "contact": contact}
+        changes = {k: v for k, v in changes.items() if v is not None}
+        solver = _spec(where, "solver", replace, self.solver, **changes)
         dur = self.duration if duration is None else _positive(where, "scene.duration", duration)
         _check_steps(where, dur, solver.dt, "solver.dt" if dt is not None else "scene.duration")
         return replace(self, solver=solver, duration=dur)
 
 
-# Bounds of a meaningful scene (each refused with the file and field):
-# - dt: the runners' normal mode on the ice (4 contacts x 2.8e5 N/m under 115 kg: 15.7 Hz,
-#   period 0.064 s) must be sampled more than once per period, or the contact and Newton
-#   on it lose their meaning; 0.05 s is under that period (the thesis steps 0.01 s).
-MAX_DT = 0.05  # s
-# - and at least 1e-4 s, the smallest step of the step-size study above (the descent had
-#   converged to millimetres there); smaller steps only cost time (Park City at 1e-9 s would
-#   be 5 * 10^10 steps). The steps of one run are bounded too (duration / dt): 2 * 10^6
-#   steps, 200 s at the smallest step, ~5 minutes of stepping at ~0.15 ms a step.
-MIN_DT = 1e-4  # s
+# Bounds of a meaningful scene besides those of its specs (``core.specs``: dt, start speed
+# and heading), each refused with the file and field:
+# - the steps of one run (duration / dt): 2 * 10^6 steps, 200 s at the smallest step
+#   (``core.specs.MIN_DT``), ~5 minutes of stepping at ~0.15 ms a step.
 MAX_STEPS = 2_000_000
-# - start speed: skeleton speeds exceed 130 km/h (36 m/s, thesis chapter 1); 60 m/s is
-#   1.6 times that, no start is faster.
-MAX_START_SPEED = 60.0  # m/s
-# - heading: beyond the slip angle where the lateral friction saturates (1 / C_s = 0.4 rad
-#   with the thesis's C_s = 2.5) the runners slide sideways from the first step; 0.5 rad
-#   (29 deg) across the track direction is the most a start can be.
-MAX_HEADING = 0.5  # rad
 # - input timelines and scene files: 100 000 knots (1000 s at 100 Hz) per timeline, 16 MB
 #   per file; larger ones took gigabytes to parse and log.
 MAX_KNOTS = 100_000
 MAX_SCENE_BYTES = 16 << 20
 
-BACKENDS = ("exudyn", "reference")
-CONTACTS = ("compliant", "bilateral")
-SURFACES = ("smooth", "centroid")
-NEWTON = ("full", "modified")
-FRICTION_LAMBDA = ("last_step", "iterate")
 INPUT_MODES = ("script", "autopilot", "none")
 TABLES = {
     "track",
@@ -291,9 +213,12 @@ def scene_from_dict(
     inputs = _inputs(where, _table(where, {"inputs": raw_inputs}, "inputs"))
     st = _table(where, raw, "stop")
     _keys(where, "stop", st, {"at_finish", "max_gap"})
-    stop = StopSpec(
-        at_finish=_bool(where, "stop.at_finish", st.get("at_finish", True)),
-        max_gap=_positive(where, "stop.max_gap", st.get("max_gap", 1.0)),
+    stop = _spec(
+        where,
+        "stop",
+        StopSpec,
+        at_finish=st.get("at_finish", StopSpec.at_finish),
+        max_gap=st.get("max_gap", StopSpec.max_gap),
     )
     out = _table(where, raw, "output")
     _keys(where, "output", out, {"log"})
@@ -466,99 +391,38 @@ def _sled(where: str, tab: dict[str, Any], athlete: str | None = None) -> SledPa
         raise SceneError(where, f"sled.{fieldname}", str(e).split(" ", 1)[1]) from e
 
 
+def _spec(where: str, table: str, make: Callable[..., T], *args: Any, **values: Any) -> T:
+    """``make(*args, **values)`` (a spec of ``core.specs``, which checks its own values);
+    a value it refuses is named in the scene's file and table (``solver.dt``)."""
+    try:
+        return make(*args, **values)
+    except FieldError as e:
+        raise renamed(e, where, table, SceneError) from None
+
+
 def _start(where: str, tab: dict[str, Any]) -> StartSpec:
     _keys(where, "start", tab, {"station", "speed", "speed_kmh", "lateral", "heading"})
     if "speed" in tab and "speed_kmh" in tab:
         raise SceneError(
             where, "start.speed_kmh", "either start.speed or start.speed_kmh, not both"
         )
-    d = StartSpec()
-    speed, fld = d.speed, "start.speed"
-    if "speed" in tab:
-        speed = _positive(where, "start.speed", tab["speed"])
-        fld = "start.speed"
-    elif "speed_kmh" in tab:
-        speed = _positive(where, "start.speed_kmh", tab["speed_kmh"]) / 3.6
-        fld = "start.speed_kmh"
-    if speed > MAX_START_SPEED:
-        raise SceneError(
-            where,
-            fld,
-            f"a start speed of at most {MAX_START_SPEED:g} m/s ({3.6 * MAX_START_SPEED:g} km/h; "
-            "skeleton speeds exceed 36 m/s)",
-            tab[fld.split(".")[1]],
-        )
-    heading = _number(where, "start.heading", tab.get("heading", d.heading))
-    if abs(heading) > MAX_HEADING:
-        raise SceneError(
-            where,
-            "start.heading",
-            f"a heading within +-{MAX_HEADING} rad of the track direction (beyond it the "
-            "runners slide sideways from the first step)",
-            heading,
-        )
-    return StartSpec(
-        station=_number(where, "start.station", tab.get("station", d.station)),
-        speed=speed,
-        lateral=_number(where, "start.lateral", tab.get("lateral", d.lateral)),
-        heading=heading,
-    )
-
-
-REFERENCE_OPTIONS = {
-    "reference_weighting": ("thesis", "consistent"),
-    "reference_tol": None,
-    "reference_max_iterations": None,
-    "reference_floor_tol": None,
-    "reference_position_tol": None,
-}
+    values = {k: tab[k] for k in ("station", "speed", "lateral", "heading") if k in tab}
+    if "speed_kmh" not in tab:
+        return _spec(where, "start", StartSpec, **values)
+    kmh = _number(where, "start.speed_kmh", tab["speed_kmh"])
+    try:
+        return StartSpec(**values, speed=kmh / 3.6)
+    except FieldError as e:  # the speed as written, in km/h
+        if e.field != "speed":
+            raise renamed(e, where, "start", SceneError) from None
+        raise SceneError(where, "start.speed_kmh", e.expected, tab["speed_kmh"]) from None
 
 
 def _solver(where: str, tab: dict[str, Any]) -> SolverSpec:
-    allowed = {f.name for f in fields(SolverSpec)} - {"extra"}
-    _keys(where, "solver", tab, allowed | set(REFERENCE_OPTIONS))
-    extra: dict[str, Any] = {}
-    for k, choices in REFERENCE_OPTIONS.items():
-        if k not in tab:
-            continue
-        if choices is not None:
-            extra[k] = _choice(where, f"solver.{k}", tab[k], choices)
-        elif k == "reference_max_iterations":
-            if isinstance(tab[k], bool) or not isinstance(tab[k], int) or tab[k] < 1:
-                raise SceneError(where, f"solver.{k}", "an integer >= 1", tab[k])
-            extra[k] = tab[k]
-        else:
-            extra[k] = _positive(where, f"solver.{k}", tab[k])
-    d = SolverSpec()
-    rho = _number(where, "solver.rho_inf", tab.get("rho_inf", d.rho_inf))
-    if not 0.0 <= rho <= 1.0:
-        raise SceneError(where, "solver.rho_inf", "a number in [0, 1]", rho)
-    iters = tab.get("max_iterations", d.max_iterations)
-    if isinstance(iters, bool) or not isinstance(iters, int) or iters < 1:
-        raise SceneError(where, "solver.max_iterations", "an integer >= 1", iters)
-    return SolverSpec(
-        backend=_choice(where, "solver.backend", tab.get("backend", d.backend), BACKENDS),
-        dt=_step(where, "solver.dt", tab.get("dt", d.dt)),
-        rho_inf=rho,
-        contact=_choice(where, "solver.contact", tab.get("contact", d.contact), CONTACTS),
-        surface=_choice(where, "solver.surface", tab.get("surface", d.surface), SURFACES),
-        contact_stiffness=_positive(
-            where, "solver.contact_stiffness", tab.get("contact_stiffness", d.contact_stiffness)
-        ),
-        contact_damping=_nonneg(
-            where, "solver.contact_damping", tab.get("contact_damping", d.contact_damping)
-        ),
-        friction_lambda=_choice(
-            where,
-            "solver.friction_lambda",
-            tab.get("friction_lambda", d.friction_lambda),
-            FRICTION_LAMBDA,
-        ),
-        newton_tol=_positive(where, "solver.newton_tol", tab.get("newton_tol", d.newton_tol)),
-        newton=_choice(where, "solver.newton", tab.get("newton", d.newton), NEWTON),
-        max_iterations=iters,
-        extra=extra,
-    )
+    _keys(where, "solver", tab, {*SolverSpec.field_names(), *REFERENCE_OPTIONS})
+    values = {k: tab[k] for k in SolverSpec.field_names() if k in tab}
+    extra = {k: tab[k] for k in REFERENCE_OPTIONS if k in tab}
+    return _spec(where, "solver", SolverSpec, **values, extra=extra)
 
 
 def _inputs(where: str, tab: dict[str, Any]) -> InputSpec:
@@ -607,50 +471,19 @@ def _timeline(where: str, fieldname: str, v: Any) -> tuple[tuple[float, float], 
 
 
 def _table(where: str, raw: dict[str, Any], name: str) -> dict[str, Any]:
-    tab = raw.get(name, {})
-    if not isinstance(tab, dict):
-        raise SceneError(where, name, "a table", tab)
-    return tab
+    return Fields(where, SceneError).table(name, raw.get(name, {}))
 
 
 def _keys(where: str, prefix: str, tab: dict[str, Any], allowed: set[str]) -> None:
-    for k in tab:
-        if k not in allowed:
-            full = f"{prefix}.{k}" if prefix else k
-            raise SceneError(where, full, "one of " + ", ".join(sorted(allowed)) + " (unknown key)")
+    Fields(where, SceneError).keys(prefix, tab, allowed)
 
 
 def _number(where: str, fieldname: str, v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v or abs(v) == float("inf"):
-        raise SceneError(where, fieldname, "a finite number", v)
-    return float(v)
+    return Fields(where, SceneError).number(fieldname, v)
 
 
 def _positive(where: str, fieldname: str, v: Any) -> float:
-    x = _number(where, fieldname, v)
-    if x <= 0:
-        raise SceneError(where, fieldname, "a number > 0", v)
-    return x
-
-
-def _step(where: str, fieldname: str, v: Any) -> float:
-    x = _positive(where, fieldname, v)
-    if x < MIN_DT:
-        raise SceneError(
-            where,
-            fieldname,
-            f"a step of at least {MIN_DT:g} s (smaller steps change nothing but the time taken)",
-            v,
-        )
-    if x > MAX_DT:
-        raise SceneError(
-            where,
-            fieldname,
-            f"a step of at most {MAX_DT} s (the runners' contact mode, ~16 Hz, needs more "
-            "than one step per period)",
-            v,
-        )
-    return x
+    return Fields(where, SceneError).positive(fieldname, v)
 
 
 def _check_steps(where: str, duration: float, dt: float, fieldname: str) -> None:
@@ -666,25 +499,16 @@ def _check_steps(where: str, duration: float, dt: float, fieldname: str) -> None
 
 
 def _nonneg(where: str, fieldname: str, v: Any) -> float:
-    x = _number(where, fieldname, v)
-    if x < 0:
-        raise SceneError(where, fieldname, "a number >= 0", v)
-    return x
+    return Fields(where, SceneError).nonneg(fieldname, v)
 
 
 def _str(where: str, fieldname: str, v: Any) -> str:
-    if not isinstance(v, str):
-        raise SceneError(where, fieldname, "a string", v)
-    return v
+    return Fields(where, SceneError).string(fieldname, v)
 
 
 def _bool(where: str, fieldname: str, v: Any) -> bool:
-    if not isinstance(v, bool):
-        raise SceneError(where, fieldname, "true or false", v)
-    return v
+    return Fields(where, SceneError).boolean(fieldname, v)
 
 
 def _choice(where: str, fieldname: str, v: Any, options: tuple[str, ...]) -> str:
-    if v not in options:
-        raise SceneError(where, fieldname, "one of " + ", ".join(repr(o) for o in options), v)
-    return v
+    return Fields(where, SceneError).choice(fieldname, v, options)

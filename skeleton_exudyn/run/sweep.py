@@ -67,6 +67,7 @@ import numpy as np
 from skeleton_exudyn.core.errors import SceneError
 from skeleton_exudyn.core.signals import stop_on_signals
 from skeleton_exudyn.run.scene import Scene, load_scene, read_toml, scene_with_overrides
+from track_builder.fields import Fields
 from track_builder.files import (
     expect_type,
     open_input,
@@ -231,12 +232,8 @@ def sweep_from_dict(
         raise SweepError(
             where, "sweep.samples", f"an integer >= 1 (required in {mode} mode)", samples
         )
-    seed = sw.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise SweepError(where, "sweep.seed", "an integer >= 0", seed)
-    keep = sw.get("keep_logs", False)
-    if not isinstance(keep, bool):
-        raise SweepError(where, "sweep.keep_logs", "true or false", keep)
+    seed = Fields(where, SweepError).integer("sweep.seed", sw.get("seed", 0), 0)
+    keep = Fields(where, SweepError).boolean("sweep.keep_logs", sw.get("keep_logs", False))
     sched = sw.get("scheduler")
     if sched is not None and (not isinstance(sched, str) or not sched):
         raise SweepError(where, "sweep.scheduler", "a scheduler address such as tcp://host:8786")
@@ -246,9 +243,7 @@ def sweep_from_dict(
     axes_raw = raw.get("axes", {})
     if not isinstance(axes_raw, dict) or not axes_raw:
         raise SweepError(where, "axes", "a table of at least one dotted scene field", axes_raw)
-    max_runs = sw.get("max_runs", MAX_RUNS)
-    if isinstance(max_runs, bool) or not isinstance(max_runs, int) or max_runs < 1:
-        raise SweepError(where, "sweep.max_runs", "an integer >= 1", max_runs)
+    max_runs = Fields(where, SweepError).integer("sweep.max_runs", sw.get("max_runs", MAX_RUNS), 1)
     if samples is not None and samples > max_runs:
         raise SweepError(where, "sweep.samples", _too_many(max_runs), samples)
     axes = tuple(_axis(where, k, v, mode, max_runs) for k, v in axes_raw.items())
@@ -289,9 +284,7 @@ def _base_scene(where: str, ref: Any, base_dir: Path | None) -> Scene:
 
 
 def _num(where: str, fld: str, v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise SweepError(where, fld, "a finite number", v)
-    return float(v)
+    return Fields(where, SweepError).number(fld, v)
 
 
 def _too_many(max_runs: int) -> str:
@@ -320,9 +313,7 @@ def _axis(where: str, name: str, v: Any, mode: str, max_runs: int = MAX_RUNS) ->
     if mode != "grid":
         raise SweepError(where, fld, f"a list or {{dist, ...}} in {mode} mode", v)
     start, stop = _num(where, f"{fld}.start", v["start"]), _num(where, f"{fld}.stop", v["stop"])
-    num = v["num"]
-    if isinstance(num, bool) or not isinstance(num, int) or num < 1:
-        raise SweepError(where, f"{fld}.num", "an integer >= 1", num)
+    num = Fields(where, SweepError).integer(f"{fld}.num", v["num"], 1)
     if num > max_runs:
         raise SweepError(where, f"{fld}.num", _too_many(max_runs), num)
     if num > 1 and start == stop:
@@ -910,11 +901,11 @@ def _variant_timing_points(scene: Scene) -> list[tuple[str, float]]:
     a knob the rules refuse), without building its sections."""
     from track_builder.centerline import CenterLine
     from track_builder.errors import TrackSpecError
-    from track_builder.spec import load_spec
+    from track_builder.layout import load_checked_spec
     from track_builder.track import resolve_track_path, timing_points
 
     try:
-        spec = load_spec(resolve_track_path(scene.track), knobs=scene.track_knobs)
+        spec = load_checked_spec(resolve_track_path(scene.track), knobs=scene.track_knobs)
     except TrackSpecError as e:
         if e.field.startswith("track.") and e.field[6:] in scene.track_knobs:
             raise SceneError(str(scene.path or "<scene>"), e.field, e.expected, e.got) from e

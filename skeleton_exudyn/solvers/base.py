@@ -13,6 +13,7 @@ from skeleton_exudyn.core.errors import (
     PhysicsError,
 )
 from skeleton_exudyn.core.params import SledParams
+from skeleton_exudyn.core.specs import SolverSpec, StartSpec
 from skeleton_exudyn.core.stepping import SledState, StepDiagnostics
 from skeleton_exudyn.model.kernels import (
     MAX_CM_DISTANCE,
@@ -57,20 +58,9 @@ __all__ = [
 REST_SPEED = 0.05  # m/s
 
 
-def model_for_solver(params: SledParams, surface, solver, mesh=None) -> SledModel:
-    """The sled model a stepper runs for a scene's ``[solver]`` table (validated here once).
-
-    solver : SolverSpec (contact, surface, contact law, friction_lambda, dt > 0 s).
-    """
-    if solver.contact not in ("compliant", "bilateral"):
-        raise ValueError(f"solver.contact must be compliant or bilateral: {solver.contact!r}")
-    if solver.friction_lambda not in ("last_step", "iterate"):
-        raise ValueError(
-            "solver.friction_lambda must be 'last_step' or 'iterate', got "
-            f"{solver.friction_lambda!r}"
-        )
-    if not (np.isfinite(solver.dt) and solver.dt > 0):
-        raise ValueError(f"solver.dt must be > 0, got {solver.dt!r}")
+def model_for_solver(params: SledParams, surface, solver: SolverSpec, mesh=None) -> SledModel:
+    """The sled model a stepper runs for a scene's ``[solver]`` settings (contact mode,
+    surface mode, compliant contact law; checked when the spec was made)."""
     return SledModel(
         params,
         surface,
@@ -120,8 +110,8 @@ class SledStepperBase:
         self,
         surface,
         params: SledParams,
-        start,
-        solver,
+        start: StartSpec,
+        solver: SolverSpec,
         *,
         mesh=None,
         finish_station: float | None = None,

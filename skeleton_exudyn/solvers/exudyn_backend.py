@@ -25,6 +25,7 @@ import numpy as np
 
 from skeleton_exudyn.core.errors import SolverFailure
 from skeleton_exudyn.core.params import SledParams
+from skeleton_exudyn.core.specs import SolverSpec, StartSpec
 from skeleton_exudyn.core.stepping import SledState, StepDiagnostics
 from skeleton_exudyn.model.kernels import (
     exudyn_constraint_jacobian_nb,
@@ -116,8 +117,8 @@ class ExudynStepper(SledStepperBase):
         self,
         surface,
         params: SledParams,
-        start,
-        solver,
+        start: StartSpec,
+        solver: SolverSpec,
         *,
         mesh=None,
         finish_station: float | None = None,

@@ -123,7 +123,7 @@ def test_autopilot_takes_the_banked_curve(speed: float) -> None:
 def test_stepper_record_and_own_query_give_the_same_command(curve) -> None:
     """The autopilot reuses the stepper's surface record of the centre of mass; its own
     query of the same point gives the same command (to the query's tolerance)."""
-    from skeleton_exudyn.run.scene import SolverSpec, StartSpec
+    from skeleton_exudyn.core.specs import SolverSpec, StartSpec
     from skeleton_exudyn.solvers.exudyn_backend import ExudynStepper
 
     params = SledParams(**DESCENT_SLED)

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from skeleton_exudyn.core.params import SledParams
+from skeleton_exudyn.core.specs import SolverSpec, StartSpec
 from skeleton_exudyn.model.kinematics import rotation
 from skeleton_exudyn.model.sled import SledModel, initial_state
-from skeleton_exudyn.run.scene import SolverSpec, StartSpec
 from skeleton_exudyn.solvers import exudyn_backend as backend
 from tests.support.trough import (
     perturb,

@@ -10,9 +10,10 @@ from scipy.integrate import solve_ivp
 
 from skeleton_exudyn.core.errors import SceneError
 from skeleton_exudyn.core.params import G, SledParams
+from skeleton_exudyn.core.specs import SolverSpec, StartSpec
 from skeleton_exudyn.model.kernels import FORCE_BLEND, Prm, runner_law_nb
 from skeleton_exudyn.model.sled import param_vector
-from skeleton_exudyn.run.scene import SolverSpec, StartSpec, scene_from_dict
+from skeleton_exudyn.run.scene import scene_from_dict
 from skeleton_exudyn.solvers.exudyn_backend import ExudynStepper
 from tests.support.stepping import run
 from tests.support.trough import trough_surface

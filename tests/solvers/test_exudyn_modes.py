@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from skeleton_exudyn.core.params import G, SledParams
-from skeleton_exudyn.run.scene import SolverSpec, StartSpec
+from skeleton_exudyn.core.specs import SolverSpec, StartSpec
 from skeleton_exudyn.solvers.exudyn_backend import ExudynStepper
 
 track_mod = pytest.importorskip("track_builder.track")

@@ -8,7 +8,7 @@ from scipy.integrate import solve_ivp
 
 from skeleton_exudyn.core.errors import LeftTrack, NonFiniteState, PhysicsError
 from skeleton_exudyn.core.params import G, SledParams
-from skeleton_exudyn.run.scene import SolverSpec, StartSpec
+from skeleton_exudyn.core.specs import SolverSpec, StartSpec
 from skeleton_exudyn.solvers.exudyn_backend import ExudynStepper
 from tests.support.stepping import run
 from tests.support.trough import trough_surface

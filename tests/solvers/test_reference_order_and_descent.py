@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from skeleton_exudyn.core.params import SledParams
+from skeleton_exudyn.core.specs import SolverSpec, StartSpec
 from skeleton_exudyn.run.runlog import read_runlog
-from skeleton_exudyn.run.scene import SolverSpec, StartSpec, load_scene, scene_with_overrides
+from skeleton_exudyn.run.scene import load_scene, scene_with_overrides
 from skeleton_exudyn.run.session import load_scene_track, run_scene
 from skeleton_exudyn.solvers.reference import ReferenceStepper
 from track_builder.track import load_track

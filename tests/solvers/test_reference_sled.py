@@ -10,7 +10,7 @@ import pytest
 from skeleton_exudyn.analysis import telemetry as tm
 from skeleton_exudyn.core.errors import SolverFailure
 from skeleton_exudyn.core.params import G, SledParams
-from skeleton_exudyn.run.scene import SolverSpec, StartSpec
+from skeleton_exudyn.core.specs import SolverSpec, StartSpec
 from skeleton_exudyn.solvers.exudyn_backend import ExudynStepper
 from skeleton_exudyn.solvers.reference import ReferenceStepper
 from track_builder.track import load_track

@@ -17,7 +17,7 @@ import time
 from track_builder.assembly import assemble
 from track_builder.cache import load_entry, store_entry
 from track_builder.centerline import CenterLine
-from track_builder.spec import load_spec
+from track_builder.layout import load_checked_spec
 from track_builder.track import load_track, resolve_track_path, shipped_tracks, spec_hash
 
 
@@ -33,7 +33,7 @@ def bench_track(name: str, repeat: int = 3) -> dict:
         return out
 
     for _ in range(repeat):
-        spec = clock("parse_spec", lambda: load_spec(path))
+        spec = clock("parse_spec", lambda: load_checked_spec(path))
         line = clock("centerline", lambda spec=spec: CenterLine(spec))
         a = clock("assemble", lambda spec=spec, line=line: assemble(spec, line))
         with tempfile.TemporaryDirectory() as tmp:

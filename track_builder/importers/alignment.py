@@ -36,7 +36,8 @@ from scipy.spatial import cKDTree
 
 from ..errors import TrackSpecError, clip_text
 from ..files import read_input_bytes
-from ..spec import LAYOUT_CLEARANCE, MAX_GRADE
+from ..layout import LAYOUT_CLEARANCE
+from ..spec import MAX_GRADE
 from .linefit import PlanFit, fit_plan
 
 MAX_GAP = 10.0  # m between stations: clothoids of 10-40 m need a few points each

@@ -47,6 +47,7 @@ from ..assembly import CURVE_SECTIONS, curve_frames, section_shapes
 from ..centerline import CenterLine
 from ..errors import TrackSpecError
 from ..files import open_input
+from ..layout import parse_checked_spec
 from ..spec import load_spec, parse_spec
 from ..track import Track, build_track
 from .alignment import design_speed_rule, fit_elevation
@@ -540,7 +541,7 @@ def import_cloud(
     ]
     name = name or Path(out).stem
     spec_d = spec_dict(name, plan, (knots, zt), curves, start=start, finish=finish)
-    spec = parse_spec(spec_d | {"source": {}}, f"{name}.toml")
+    spec = parse_checked_spec(spec_d | {"source": {}}, f"{name}.toml")
     line = CenterLine(spec)
     walls = []
     for j, g in enumerate(spec.segments):

@@ -14,7 +14,8 @@ from pathlib import Path
 
 from ..errors import TrackSpecError
 from ..files import loads_toml, write_atomic
-from ..spec import TrackSpec, parse_spec
+from ..layout import parse_checked_spec
+from ..spec import TrackSpec
 from .linefit import PlanFit
 
 
@@ -128,7 +129,7 @@ def write_spec(spec: dict, out: str | Path, header: str = "", *, force: bool = F
     out = Path(out)
     text = toml_text(spec, header)
     data = loads_toml(text, out.name, TrackSpecError)
-    parsed = parse_spec(data, out.name, base_dir=out.parent)
+    parsed = parse_checked_spec(data, out.name, base_dir=out.parent)
     out.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(out, text, force=force, what="track spec")
     return parsed
