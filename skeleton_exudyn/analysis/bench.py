@@ -39,6 +39,7 @@ import numpy as np
 from skeleton_exudyn.core.errors import PhysicsError
 from skeleton_exudyn.core.params import G, SledParams
 from skeleton_exudyn.core.specs import SolverSpec, StartSpec
+from skeleton_exudyn.run.scene import SHIPPED_SCENES
 
 CURVE_SPEED = 25.0
 CURVE_STATION = 150.0  # m, inside the banked_curve arc
@@ -310,7 +311,7 @@ def _friction_lambda(case: Case, steps: int) -> dict:
     return out
 
 
-DESCENT_SCENE = Path(__file__).resolve().parents[2] / "scenes" / "park_city_autopilot.toml"
+DESCENT_SCENE = SHIPPED_SCENES / "park_city_autopilot.toml"
 
 
 def _machine() -> dict:

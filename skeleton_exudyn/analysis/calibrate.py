@@ -48,14 +48,19 @@ from typing import Any
 import numpy as np
 
 from skeleton_exudyn.core.errors import SceneError
-from skeleton_exudyn.run.scene import Scene, load_scene, read_toml, scene_with_overrides
+from skeleton_exudyn.run.scene import (
+    Scene,
+    load_scene,
+    read_toml,
+    scene_with_overrides,
+    shipped_scene,
+)
 from track_builder.fields import Fields
 
 CALIB_KEYS = {"scene", "budget", "scheduler"}
 FD_STEP = 0.05  # forward-difference step, share of each parameter's range
 CORR_LIMIT = 0.95
 COND_LIMIT = 1e10
-SHIPPED_SCENES = Path(__file__).resolve().parents[2] / "scenes"
 
 
 class CalibrationError(SceneError):
@@ -179,9 +184,9 @@ def calibration_from_dict(
 def _base_scene(where: str, ref: Any, base_dir: Path | None) -> Scene:
     if not isinstance(ref, str) or not ref:
         raise CalibrationError(where, "calibrate.scene", "a scene file path or shipped name", ref)
-    cand = [(base_dir or Path(".")) / ref, SHIPPED_SCENES / ref, SHIPPED_SCENES / f"{ref}.toml"]
+    cand = [(base_dir or Path(".")) / ref, shipped_scene(ref)]
     for p in cand:
-        if p.is_file():
+        if p is not None and p.is_file():
             return load_scene(p)
     raise CalibrationError(where, "calibrate.scene", "an existing scene file", ref)
 

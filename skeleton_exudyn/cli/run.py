@@ -13,7 +13,9 @@ from skeleton_exudyn.core.errors import exit_code
 def add_run_parser(sub) -> None:
     """Register the ``run`` subcommand."""
     p = sub.add_parser("run", help="run a scene headless and write its run log")
-    p.add_argument("scene", help="scene file (TOML)")
+    p.add_argument(
+        "scene", help="scene file (TOML) or a shipped scene's name (park_city_autopilot)"
+    )
     p.add_argument("--backend", choices=["exudyn", "reference"], help="override the scene")
     p.add_argument("--duration", type=float, help="time limit, s (overrides the scene)")
     p.add_argument("--dt", type=float, help="step size, s (overrides the scene)")

@@ -78,7 +78,6 @@ OBS_LOW = np.array(
 OBS_HIGH = np.array(
     [1e5, 10, 50, math.pi, 100, math.pi, 50, 50, 50, 50, 50, 1, 1, 1], dtype=np.float32
 )
-SHIPPED_SCENES = Path(__file__).resolve().parents[2] / "scenes"
 # start spread at start_noise = 1 (uniform, about the scene's start): a sled is loaded at the
 # start within a few cm of the centre, its speed at the 35 m mark varies by a few tenths of
 # a m/s between pushes, and it points along the track within a degree or so
@@ -89,12 +88,7 @@ def resolve_scene(scene: str | Path | Scene) -> Scene:
     """A Scene from a Scene, a scene file or a shipped scene's name (``park_city``)."""
     if isinstance(scene, Scene):
         return scene
-    path = Path(scene)
-    if not path.is_file():
-        shipped = SHIPPED_SCENES / (path.name if path.suffix == ".toml" else f"{path.name}.toml")
-        if shipped.is_file():
-            path = shipped
-    return load_scene(path)
+    return load_scene(scene)  # a file, else a shipped scene of that name
 
 
 class SkeletonDescentEnv(gym.Env):

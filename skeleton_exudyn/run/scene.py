@@ -159,9 +159,42 @@ TABLES = {
 AIR_FIELDS = ("air_density", "air_z_ref", "air_density_decay")  # set by [environment]
 
 
+def _shipped_scenes() -> Path:
+    """The folder of the shipped scenes: installed, the package data ``skeleton_exudyn/scenes``
+    (``pyproject.toml`` maps the top-level ``scenes/`` there); in a source checkout or an
+    editable install, that top-level ``scenes/`` beside the package."""
+    package = Path(__file__).resolve().parents[1]
+    installed = package / "scenes"
+    return installed if installed.is_dir() else package.parent / "scenes"
+
+
+SHIPPED_SCENES = _shipped_scenes()
+
+
+def shipped_scene(ref: str | Path) -> Path | None:
+    """The shipped scene file ``ref`` names, relative to :data:`SHIPPED_SCENES`, with or
+    without ``.toml`` (``park_city_autopilot``, ``sweeps/park_city_randomized.toml``);
+    None if there is none (or ``ref`` is absolute)."""
+    ref = str(ref)
+    if not ref or Path(ref).is_absolute():
+        return None
+    p = SHIPPED_SCENES / (ref if ref.endswith(".toml") else f"{ref}.toml")
+    return p if p.is_file() else None
+
+
+def resolve_scene_path(name_or_path: str | Path) -> Path:
+    """``name_or_path`` if it is a file, else the shipped scene of that name if there is
+    one, else the path as given (reading it then names it as missing)."""
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    return shipped_scene(name_or_path) or path
+
+
 def load_scene(path: str | Path) -> Scene:
-    """Read and validate a scene file; raise SceneError naming file and field on bad input."""
-    path = Path(path)
+    """Read and validate a scene file (or a shipped scene given by name, see
+    :func:`resolve_scene_path`); raise SceneError naming file and field on bad input."""
+    path = resolve_scene_path(path)
     raw = read_toml(path, "scene")
     return scene_from_dict(raw, str(path), base_dir=path.parent, path=path)
 

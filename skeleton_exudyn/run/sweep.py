@@ -66,7 +66,13 @@ import numpy as np
 
 from skeleton_exudyn.core.errors import SceneError
 from skeleton_exudyn.core.signals import stop_on_signals
-from skeleton_exudyn.run.scene import Scene, load_scene, read_toml, scene_with_overrides
+from skeleton_exudyn.run.scene import (
+    Scene,
+    load_scene,
+    read_toml,
+    scene_with_overrides,
+    shipped_scene,
+)
 from track_builder.fields import Fields
 from track_builder.files import (
     expect_type,
@@ -80,7 +86,6 @@ MODES = ("grid", "random", "lhs")
 DISTS = ("uniform", "normal", "loguniform")
 SWEEP_KEYS = {"scene", "name", "mode", "samples", "seed", "keep_logs", "scheduler", "max_runs"}
 MAX_RUNS = 10_000  # runs of one sweep unless its file allows more ([sweep] max_runs)
-SHIPPED_SCENES = Path(__file__).resolve().parents[2] / "scenes"
 
 WALL_CLOCK_COLUMNS = (
     "realtime_factor",
@@ -271,9 +276,9 @@ def _base_scene(where: str, ref: Any, base_dir: Path | None) -> Scene:
     if not isinstance(ref, str) or not ref:
         raise SweepError(where, "sweep.scene", "a scene file path or a shipped scene's name", ref)
     cands = [Path(ref)] if Path(ref).is_absolute() else [(base_dir or Path.cwd()) / ref]
-    cands.append(SHIPPED_SCENES / (ref if ref.endswith(".toml") else f"{ref}.toml"))
+    cands.append(shipped_scene(ref))
     for c in cands:
-        if c.is_file():
+        if c is not None and c.is_file():
             try:
                 return load_scene(c.resolve())
             except SceneError as e:
