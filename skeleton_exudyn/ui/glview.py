@@ -45,9 +45,11 @@ GHOST_RGBA = (0.25, 0.55, 1.0, 0.45)
 SCALES = (1.0, 0.75, 0.5)
 SUN = np.array([0.45, -0.35, 0.82]) / np.linalg.norm([0.45, -0.35, 0.82])
 FOG = (0.80, 0.86, 0.93)
+GROUND = (0.90, 0.92, 0.95)  # snow below the horizon: the clear colour of every picture
 LINE_COLOURS = {"start": (0.1, 0.75, 0.2), "finish": (0.85, 0.1, 0.1)}
 SPLIT_COLOUR = (0.95, 0.75, 0.05)
 LABEL_W, LABEL_H = 512, 96
+STAGES = ("submit", "raster", "show", "hud")  # the stages of a picture (GLRenderer.draw)
 _SKY_VS = """
 #version 330
 uniform mat4 vp_rot;   // world direction -> clip (the view's rotation and projection)
@@ -66,15 +68,17 @@ void main() { f_col = vec4(v_col, 1.0); }
 
 
 def sky_dome(n_az: int = 72) -> np.ndarray:
-    """Triangles of the sky, distant ridges and snowy ground around the viewer: (n, 6) float32
-    rows of direction (unit, frame N) and colour. Colours live on the vertices, so the
-    fragments only interpolate (the cheapest pixel a software rasteriser can draw)."""
+    """Triangles of the sky and the distant ridges and wooded hills around the viewer, from
+    just below the horizon up: (n, 6) float32 rows of direction (unit, frame N) and colour.
+    Colours live on the vertices, so the fragments only interpolate (the cheapest pixel a
+    software rasteriser can draw)."""
     az = np.linspace(0.0, 2.0 * np.pi, n_az + 1)
     ridge = 0.050 + 0.020 * np.sin(3 * az + 1.0) + 0.012 * np.sin(7 * az + 2.0)
     ridge += 0.006 * np.sin(17 * az + 0.4)
     hill = 0.020 + 0.010 * np.sin(5 * az + 2.5) + 0.005 * np.sin(11 * az)
-    ground = [(-0.5 * np.pi, (0.78, 0.82, 0.86)), (-0.25, (0.84, 0.87, 0.91))]
-    ground += [(-0.02, (0.90, 0.92, 0.95))]
+    # the snowy ground below the horizon is the framebuffer's clear colour (:data:`GROUND`):
+    # a dome part there would be depth-tested under every track pixel for nothing
+    ground = [(-0.02, GROUND)]
     sky = [(0.12, (0.66, 0.77, 0.90)), (0.45, (0.42, 0.60, 0.86))]
     sky += [(0.5 * np.pi, (0.26, 0.46, 0.80))]
     cols = []
@@ -291,7 +295,7 @@ class GLRenderer:
         floor_half_width: float = 0.625,
         ctx: Any = None,
         render_scale: float | str = "auto",
-        budget_ms: float = 11.0,
+        budget_ms: float = 12.0,
     ) -> None:
         import moderngl
 
@@ -322,7 +326,9 @@ class GLRenderer:
         self._since_change = 0
         self._targets: dict[float, tuple] = {}
         self._drawn = 0
-        self._sums = np.zeros(3)  # render scale, triangles, CPU ms of the pictures drawn
+        # sums over the pictures drawn: render scale, triangles, CPU ms, wall ms per stage
+        self._sums = np.zeros(3 + len(STAGES))
+        self.stage_ms: dict[str, float] = {}
         self._sky = gl.program(vertex_shader=_SKY_VS, fragment_shader=_SKY_FS)
         dome = sky_dome()
         self._sky_vao = gl.vertex_array(
@@ -331,7 +337,7 @@ class GLRenderer:
         self._track = gl.program(vertex_shader=_TRACK_VS, fragment_shader=_TRACK_FS)
         self._track_vbo = None
         self._max_verts = 0
-        self._last_rows = -1
+        self.cull = True  # draw only the sections the camera can see
 
         self._max_tris = 0
         self._track_ibo = None
@@ -456,9 +462,15 @@ class GLRenderer:
             cam.eye - self.origin, cam.forward, cam.up, cam.fov, cam.size, cam.near, cam.far
         )
 
-    def _upload_window(self, station: float) -> int:
-        """Write the track window around ``station`` into the dynamic buffers; triangles."""
-        verts, tris = self.geometry.window(station, behind=self.view_behind, ahead=self.view_ahead)
+    def _upload_window(self, station: float, cam: Camera | None = None) -> int:
+        """Write the track window around ``station`` into the dynamic buffers (only the
+        sections ``cam``, in the drawing frame, can see); returns its triangles."""
+        verts, tris = self.geometry.window(
+            station,
+            behind=self.view_behind,
+            ahead=self.view_ahead,
+            camera=cam if self.cull else None,
+        )
         n = len(tris)
         if n > self._max_tris or len(verts) > self._max_verts:
             gl = self.ctx
@@ -475,10 +487,9 @@ class GLRenderer:
                 index_buffer=self._track_ibo,
                 index_element_size=4,
             )
-        self._track_vbo.write(verts.tobytes())
-        if self._last_rows != len(verts):
-            self._track_ibo.write(tris.tobytes())
-            self._last_rows = len(verts)
+        if n:  # nothing in sight (e.g. a camera facing the sky): nothing to write
+            self._track_vbo.write(verts)
+            self._track_ibo.write(tris)
         return n
 
     def _draw_sled(self, vp: np.ndarray, pos: np.ndarray, quat: np.ndarray, tint) -> None:
@@ -499,15 +510,15 @@ class GLRenderer:
         local = self._local(cam)
         vp = local.projection_matrix() @ local.view_matrix()
         gl = self.ctx
-        fbo, size, _, _ = self._target()
+        fbo, size = self._target()[:2]
         fbo.use()
         gl.viewport = (0, 0, *size)
-        fbo.clear(depth=1.0)
+        fbo.clear(*GROUND, 1.0, depth=1.0)
         gl.disable(mgl.CULL_FACE)
         gl.disable(mgl.BLEND)
         gl.enable(mgl.DEPTH_TEST)
         gl.depth_func = "<="
-        n = self._upload_window(view.s)
+        n = self._upload_window(view.s, local)
         t = self._track
         t["mvp"].write(_f32(vp))
         t["eye"].value = tuple(local.eye)
@@ -517,7 +528,8 @@ class GLRenderer:
         # which turns the mesh's counter-clockwise winding clockwise)
         gl.front_face = "cw"
         gl.enable(mgl.CULL_FACE)
-        self._track_vao.render(vertices=3 * n)
+        if n:
+            self._track_vao.render(vertices=3 * n)
         gl.disable(mgl.CULL_FACE)
         self.triangles_drawn = n
         s = self._sign
@@ -552,7 +564,8 @@ class GLRenderer:
         return cam
 
     def _target(self) -> tuple:
-        """(framebuffer, its size, read buffer, window-size surface or None) of the scale."""
+        """(framebuffer, its size, RGBA read buffer, the surface on that buffer, window-size
+        surface or None) of the current render scale."""
         t = self._targets.get(self.scale)
         if t is None:
             gl = self.ctx
@@ -564,11 +577,13 @@ class GLRenderer:
                 color_attachments=[gl.renderbuffer(size, 4)],
                 depth_attachment=gl.depth_renderbuffer(size),
             )
-            big = None  # the window-size picture of a scaled render: same "RGB" byte order
-            if size != self.size:
-                self._big_bytes = bytearray(self.size[0] * self.size[1] * 3)
-                big = pygame.image.frombuffer(self._big_bytes, self.size, "RGB")
-            t = self._targets[self.scale] = (fbo, size, bytearray(size[0] * size[1] * 3), big)
+            # read back as RGBA, the framebuffer's own layout (a plain copy; RGB costs the
+            # driver a conversion of every pixel), into a buffer that a surface made once
+            # shares; a scaled render is scaled into a window-size surface made once too
+            buf = bytearray(size[0] * size[1] * 4)
+            img = pygame.image.frombuffer(buf, size, "RGBX")
+            big = None if size == self.size else pygame.Surface(self.size, 0, img)
+            t = self._targets[self.scale] = (fbo, size, buf, img, big)
         return t
 
     @property
@@ -579,12 +594,16 @@ class GLRenderer:
     def frame_rgb(self) -> np.ndarray:
         """The framebuffer's picture, (height, width, 3) uint8, top row first (at the
         render scale's size)."""
-        fbo, size, buf, _ = self._target()
-        fbo.read_into(buf, components=3, alignment=1)
-        return np.frombuffer(buf, dtype=np.uint8).reshape(size[1], size[0], 3)
+        fbo, size, buf, _, _ = self._target()
+        fbo.read_into(buf, components=4, alignment=1)
+        rgba = np.frombuffer(buf, dtype=np.uint8).reshape(size[1], size[0], 4)
+        return np.ascontiguousarray(rgba[:, :, :3])
 
     def _adapt(self, cost_ms: float) -> None:
-        """Dynamic resolution: move along :data:`SCALES` by the CPU cost of the pictures."""
+        """Dynamic resolution: move along :data:`SCALES` by the wall time of the pictures
+        (render, read-back, scale and blit, ms): one step down while its running mean is
+        over ``budget_ms``, one up below 40 % of it (the next scale up costs up to 1.8
+        times as much: no back and forth)."""
         self._since_change += 1
         ema = self._cost_ms
         self._cost_ms = cost_ms if ema is None else 0.9 * ema + 0.1 * cost_ms
@@ -600,34 +619,48 @@ class GLRenderer:
         self._cost_ms, self._since_change = None, 0
 
     def draw(self, surface: pygame.Surface, view: ViewState) -> None:
-        """Paint the picture of ``view`` and the HUD onto ``surface`` (the window's size)."""
+        """Paint the picture of ``view`` and the HUD onto ``surface`` (the window's size).
+
+        Wall ms of each stage go into :attr:`stage_ms`: ``submit`` (the Python side and the
+        driver's vertex work, in this thread), ``raster`` (waiting for the rasteriser's
+        threads and the read-back), ``show`` (scale to the window and blit), ``hud``."""
         t0, c0 = time.perf_counter(), time.process_time()
         self.render(view)
-        fbo, size, buf, big = self._target()
-        fbo.read_into(buf, components=3, alignment=1)
-        self.gl_ms = (time.perf_counter() - t0) * 1e3
-        img = pygame.image.frombuffer(buf, size, "RGB")
+        t1 = time.perf_counter()
+        fbo, size, buf, img, big = self._target()
+        fbo.read_into(buf, components=4, alignment=1)
+        t2 = time.perf_counter()
+        self.gl_ms = (t2 - t0) * 1e3
         if big is not None:
             pygame.transform.scale(img, self.size, big)
             img = big
         surface.blit(img, (0, 0))
+        t3 = time.perf_counter()
         cost = (time.process_time() - c0) * 1e3
         if self.auto_scale:
-            self._adapt(cost)
-        self._drawn += 1
-        self._sums += np.array([self.scale, self.triangles_drawn, cost])
+            # wall time: what the frame budget is made of, stretched when the machine is
+            # shared (a lower scale then also takes less of the others' cores)
+            self._adapt((t3 - t0) * 1e3)
         self.hud.draw(surface, view, self.camera_name, show_map=self.show_map)
+        t4 = time.perf_counter()
+        stages = np.array([t1 - t0, t2 - t1, t3 - t2, t4 - t3]) * 1e3
+        self.stage_ms = dict(zip(STAGES, stages.tolist(), strict=True))
+        self._drawn += 1
+        self._sums += np.concatenate([[self.scale, self.triangles_drawn, cost], stages])
 
     def stats(self) -> dict[str, Any]:
         """What the pictures drawn so far cost: mean render scale, triangles and CPU ms of
-        the 3D picture (render and read back, without the HUD)."""
+        the 3D picture (render and read back, without the HUD), and the wall ms of each
+        stage of :meth:`draw` (``<stage>_ms_mean``)."""
         mean = self._sums / max(self._drawn, 1)
-        return {
+        out = {
             "view": "gl",
             "render_scale_mean": float(mean[0]),
             "triangles_mean": float(mean[1]),
             "render_cpu_ms_mean": float(mean[2]),
         }
+        out.update({f"{k}_ms_mean": float(v) for k, v in zip(STAGES, mean[3:], strict=True)})
+        return out
 
     def release(self) -> None:
         """Free the OpenGL context if this renderer made it."""
