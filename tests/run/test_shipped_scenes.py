@@ -48,34 +48,37 @@ def test_an_unknown_name_is_reported_as_the_missing_file(tmp_path: Path, monkeyp
     assert info.value.file == "no_such_scene" and info.value.field == "<file>"
 
 
-def test_the_install_carries_every_shipped_scene_and_track(monkeypatch) -> None:
-    """setup.py's packages and package data hold each file of scenes/ (installed as
-    skeleton_exudyn/scenes) and of track_builder/tracks (a non-editable install has no
-    source tree to fall back on)."""
-    import fnmatch
+def test_the_install_carries_every_package_shipped_scene_and_track() -> None:
+    """pyproject.toml's listed packages are the tree's packages, and its package data hold
+    each file of scenes/ (installed as skeleton_exudyn/scenes) and of track_builder/tracks
+    (a non-editable install has no source tree to fall back on). The globs are expanded as
+    setuptools expands them: from the package's folder, ``*`` not crossing a ``/``."""
+    import glob
 
-    pytest.importorskip("setuptools")
-    from distutils.core import run_setup
+    from track_builder.files import read_toml
 
     root = SOURCE_SCENES.parent
-    monkeypatch.chdir(root)
-    dist = run_setup(str(root / "setup.py"), stop_after="init")
-    assert dist.package_dir == {"skeleton_exudyn.scenes": "scenes"}
-    shipped = [
-        ("skeleton_exudyn.scenes", p.relative_to(root / "scenes"))
-        for p in (root / "scenes").rglob("*.toml")
-    ]
-    shipped += [
-        ("track_builder", p.relative_to(root / "track_builder"))
+    config = read_toml(root / "pyproject.toml")["tool"]["setuptools"]
+    package_dir = config["package-dir"]
+    assert package_dir == {"skeleton_exudyn.scenes": "scenes"}
+    code = {
+        ".".join(p.parent.relative_to(root).parts)
+        for top in ("skeleton_exudyn", "track_builder")
+        for p in (root / top).rglob("__init__.py")
+    }
+    assert sorted(config["packages"]) == sorted(code | {"skeleton_exudyn.scenes"})
+
+    def data(package: str) -> set[str]:
+        folder = root / package_dir.get(package, package.replace(".", "/"))
+        patterns = config["package-data"][package]
+        return {f for pat in patterns for f in glob.glob(pat, root_dir=folder)}
+
+    scenes = {p.relative_to(root / "scenes").as_posix() for p in (root / "scenes").rglob("*.toml")}
+    assert len(scenes) > 10 and any("/" in s for s in scenes)
+    assert data("skeleton_exudyn.scenes") == scenes
+    tracks = {
+        f"tracks/{p.name}"
         for p in (root / "track_builder" / "tracks").iterdir()
         if p.suffix in (".toml", ".csv")
-    ]
-    assert len(shipped) > 10
-    for base, rel in shipped:
-        package = ".".join((base, *rel.parent.parts))
-        assert package in dist.packages, package
-        assert any(fnmatch.fnmatch(rel.name, pat) for pat in dist.package_data.get(package, ())), (
-            rel
-        )
-    assert "skeleton_exudyn.run" in dist.packages and "track_builder.importers" in dist.packages
-    assert not [p for p in dist.packages if "__pycache__" in p]
+    }
+    assert "tracks/park_city.toml" in tracks and data("track_builder") == tracks
