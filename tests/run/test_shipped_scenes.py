@@ -82,3 +82,12 @@ def test_the_install_carries_every_package_shipped_scene_and_track() -> None:
         if p.suffix in (".toml", ".csv")
     }
     assert "tracks/park_city.toml" in tracks and data("track_builder") == tracks
+
+
+def test_a_tracks_example_descents_come_from_its_shipped_scene() -> None:
+    from skeleton_exudyn.studies.descent_imu import example_scene
+
+    assert example_scene("park_city") == SHIPPED_SCENES / "park_city_autopilot.toml"
+    assert example_scene("banked_curve") == SHIPPED_SCENES / "banked_curve.toml"
+    with pytest.raises(SceneError, match="field 'track'"):
+        example_scene("s_bend")

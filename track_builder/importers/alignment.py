@@ -24,8 +24,6 @@ spec's ``[source]`` table.
 
 from __future__ import annotations
 
-import csv
-import hashlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,9 +33,9 @@ from scipy.interpolate import make_lsq_spline
 from scipy.spatial import cKDTree
 
 from ..errors import TrackSpecError, clip_text
-from ..files import read_input_bytes
 from ..layout import LAYOUT_CLEARANCE
 from ..spec import MAX_GRADE
+from .csvrows import cell_number, csv_rows, header_columns
 from .linefit import PlanFit, fit_plan
 
 MAX_GAP = 10.0  # m between stations: clothoids of 10-40 m need a few points each
@@ -68,28 +66,14 @@ def read_alignment(path: str | Path) -> Alignment:
     path = Path(path)
     fname = path.name
     # the one input reader: a regular file (no FIFO, device or folder), at most 16 MB
-    raw = read_input_bytes(path, "alignment CSV", error=TrackSpecError)
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise TrackSpecError(
-            fname, "(file)", "UTF-8 text (CSV)", f"undecodable byte at position {e.start}"
-        ) from None
-    rows = list(csv.reader(text.splitlines()))
-    if not rows:
-        raise TrackSpecError(fname, "(header)", f"a header row {','.join(COLUMNS)}")
-    header = [h.strip().lower() for h in rows[0]]
-    for c in COLUMNS:
-        if c not in header:
-            raise TrackSpecError(
-                fname, "(header)", f"columns {', '.join(COLUMNS)} (missing {c!r})", rows[0]
-            )
+    rows, sha = csv_rows(path, "alignment CSV")
+    cols = header_columns(fname, rows, COLUMNS)
+    header = list(cols)
     for h in header:
         if h not in COLUMNS + OPTIONAL:
             raise TrackSpecError(
                 fname, f"(header).{clip_text(h)}", f"one of the columns {list(COLUMNS + OPTIONAL)}"
             )
-    cols = {h: i for i, h in enumerate(header)}
     vals: dict[str, list[float]] = {h: [] for h in header}
     line_of: list[int] = []
     for r, row in enumerate(rows[1:], start=2):
@@ -100,13 +84,7 @@ def read_alignment(path: str | Path) -> Alignment:
             if cell == "" and h in OPTIONAL:
                 vals[h].append(math.nan)
                 continue
-            try:
-                v = float(cell)
-            except ValueError:
-                raise TrackSpecError(fname, f"row {r}.{h}", "a number", clip_text(cell)) from None
-            if not math.isfinite(v):
-                raise TrackSpecError(fname, f"row {r}.{h}", "a finite number", cell)
-            vals[h].append(v)
+            vals[h].append(cell_number(fname, r, h, cell))
         line_of.append(r)
     n = len(line_of)
     if n < MIN_ROWS:
@@ -182,15 +160,22 @@ def read_alignment(path: str | Path) -> Alignment:
             raise TrackSpecError(
                 fname, f"row {rows_no[j]}.wall_height", "a height in (0.6, 10] m", wall[j]
             )
-    return Alignment(fname, s, xyz, bank, wall, hashlib.sha256(raw).hexdigest())
+    return Alignment(fname, s, xyz, bank, wall, sha)
 
 
 def fit_elevation(
-    s: np.ndarray, z: np.ndarray, s0: float, s1: float, spacing: float = KNOT_SPACING
+    s: np.ndarray,
+    z: np.ndarray,
+    s0: float,
+    s1: float,
+    spacing: float = KNOT_SPACING,
+    *,
+    robust: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Elevation table (stations, elevations) on [s0, s1], linear between rows ``spacing``
     m apart, least-squares fitted to (s, z) with points beyond 4 robust sigmas left out of a
-    second pass; and the residuals z - table(s), m."""
+    second pass (``robust``; off for an already smooth line); and the residuals
+    z - table(s), m."""
     n = max(int(math.ceil((s1 - s0) / spacing)), 1)
     knots = np.linspace(s0, s1, n + 1)
     # every interval needs points (Schoenberg-Whitney): merge empty ones
@@ -199,7 +184,7 @@ def fit_elevation(
     order = np.argsort(s)
     s, z = s[order], z[order]
     keep = (s >= s0) & (s <= s1)
-    for _ in range(2):
+    for _ in range(2 if robust else 1):
         t = np.concatenate([[knots[0]], knots, [knots[-1]]])
         spl = make_lsq_spline(s[keep], z[keep], t, k=1)
         r = z - spl(np.clip(s, s0, s1))
