@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from skeleton_exudyn.core.params import RUNNER_LAWS, G, SledParams
+from skeleton_exudyn.core.specs import SolverSpec
 from skeleton_exudyn.model.contact import SX, SY, SZ
 from skeleton_exudyn.model.entry_points import (
     cm_query_nb,
@@ -192,8 +193,8 @@ class SledModel:
         *,
         contact: str = "compliant",
         surface_mode: str = "smooth",
-        contact_stiffness: float = 2.8e5,
-        contact_damping: float = 2000.0,
+        contact_stiffness: float = SolverSpec.contact_stiffness,
+        contact_damping: float = SolverSpec.contact_damping,
         mesh=None,
     ) -> None:
         if contact not in ("compliant", "bilateral"):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from skeleton_exudyn.core.params import G
+from skeleton_exudyn.core.specs import StartSpec
 from skeleton_exudyn.model.layout import MODE_BILATERAL
 from skeleton_exudyn.model.sled import SledModel
 from track_builder.surface import OUT_NORMAL, OUT_POINT, OUT_S, OUT_TS, OUT_W
@@ -43,7 +44,7 @@ def _track_rotation_rate(surface, s: float, w: float, speed: float) -> np.ndarra
     return omega_s * ds_dt
 
 
-def initial_state(model: SledModel, surface, start) -> tuple[np.ndarray, np.ndarray]:
+def initial_state(model: SledModel, surface, start: StartSpec) -> tuple[np.ndarray, np.ndarray]:
     """Initial (q0, qd0) (8,) at ``start`` (StartSpec), section 4.3.1.
 
     The centre of mass is put c above the surface point at (start.station, start.lateral),
@@ -54,7 +55,7 @@ def initial_state(model: SledModel, surface, start) -> tuple[np.ndarray, np.ndar
     of the track frame along s (zero on a straight, v / R about the curve axis in an arc),
     is projected (pseudo-inverse) onto C_q qd = 0, e . e_dot = 0.
     """
-    if getattr(start, "state", None) is not None:
+    if start.state is not None:
         return given_state(model, start.state)
     from skeleton_exudyn.model.kinematics import from_matrix, g_global
 

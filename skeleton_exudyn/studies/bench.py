@@ -49,8 +49,9 @@ from tqdm import tqdm
 
 from skeleton_exudyn.core.errors import PhysicsError
 from skeleton_exudyn.core.params import G, SledParams
+from skeleton_exudyn.core.specs import SolverSpec, StartSpec
 from skeleton_exudyn.run.runlog import RunLogWriter
-from skeleton_exudyn.run.scene import Scene, SolverSpec, StartSpec, load_scene
+from skeleton_exudyn.run.scene import SHIPPED_SCENES, Scene, load_scene
 from skeleton_exudyn.run.session import (
     RunSession,
     load_scene_track,
@@ -319,7 +320,7 @@ def _friction_lambda(case: Case, steps: int) -> dict:
     return out
 
 
-DESCENT_SCENE = Path(__file__).resolve().parents[2] / "scenes" / "park_city_autopilot.toml"
+DESCENT_SCENE = SHIPPED_SCENES / "park_city_autopilot.toml"
 
 
 def _machine() -> dict:

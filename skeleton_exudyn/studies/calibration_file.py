@@ -34,10 +34,16 @@ from pathlib import Path
 from typing import Any
 
 from skeleton_exudyn.core.errors import SceneError
-from skeleton_exudyn.run.scene import Scene, load_scene, read_toml, scene_with_overrides
+from skeleton_exudyn.run.scene import (
+    Scene,
+    load_scene,
+    read_toml,
+    scene_with_overrides,
+    shipped_scene,
+)
+from track_builder.fields import Fields
 
 CALIB_KEYS = {"scene", "budget", "scheduler"}
-SHIPPED_SCENES = Path(__file__).resolve().parents[2] / "scenes"
 
 
 class CalibrationError(SceneError):
@@ -161,9 +167,9 @@ def calibration_from_dict(
 def _base_scene(where: str, ref: Any, base_dir: Path | None) -> Scene:
     if not isinstance(ref, str) or not ref:
         raise CalibrationError(where, "calibrate.scene", "a scene file path or shipped name", ref)
-    cand = [(base_dir or Path(".")) / ref, SHIPPED_SCENES / ref, SHIPPED_SCENES / f"{ref}.toml"]
+    cand = [(base_dir or Path(".")) / ref, shipped_scene(ref)]
     for p in cand:
-        if p.is_file():
+        if p is not None and p.is_file():
             return load_scene(p)
     raise CalibrationError(where, "calibrate.scene", "an existing scene file", ref)
 
@@ -258,9 +264,7 @@ MIN_RELATIVE_SD = 1e-6
 
 
 def _number(where: str, fld: str, v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise CalibrationError(where, fld, "a finite number", v)
-    return float(v)
+    return Fields(where, CalibrationError).number(fld, v)
 
 
 def _num_or_nan(v: Any) -> float:

@@ -217,11 +217,12 @@ def example_scene(track: str) -> Path:
     """The shipped scene a track's example descents are simulated from (its autopilot
     descent): ``scenes/<track>_autopilot.toml``, else ``scenes/<track>.toml``."""
     from skeleton_exudyn.core.errors import SceneError
-    from skeleton_exudyn.run.sweep import SHIPPED_SCENES
+    from skeleton_exudyn.run.scene import shipped_scene
 
-    for name in (f"{track}_autopilot.toml", f"{track}.toml"):
-        if (SHIPPED_SCENES / name).is_file():
-            return SHIPPED_SCENES / name
+    for name in (f"{track}_autopilot", track):
+        path = shipped_scene(name)
+        if path is not None:
+            return path
     raise SceneError(track, "track", "a shipped track with a scene (banked_curve, park_city)")
 
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import sys
 from dataclasses import replace
 from typing import Any
@@ -20,7 +19,7 @@ from skeleton_exudyn.core.errors import SkeletonError
 from skeleton_exudyn.run.runlog import RunLog, read_runlog
 from skeleton_exudyn.run.session import run_scene
 from track_builder.cache import cache_root
-from track_builder.files import temp_name
+from track_builder.files import commit, temp_name
 
 
 def _reference_key(scene: Any, track: Any) -> str:
@@ -53,7 +52,7 @@ def reference_log(scene: Any, track: Any, *, progress: bool = False) -> RunLog:
     tmp = temp_name(path, "part.npz")  # a fresh name the writer claims exclusively
     try:
         run_scene(auto, out=tmp, progress=progress, track=track)
-        os.replace(tmp, path)  # the program's own cache entry
+        commit(tmp, path, replace=True)  # the program's own cache entry
     finally:
         tmp.unlink(missing_ok=True)
     return read_runlog(path)

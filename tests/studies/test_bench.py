@@ -28,7 +28,7 @@ def test_bench_reports_every_case_and_the_steering_authority():
 
 def _trough_stepper():
     from skeleton_exudyn.core.params import SledParams
-    from skeleton_exudyn.run.scene import SolverSpec, StartSpec
+    from skeleton_exudyn.core.specs import SolverSpec, StartSpec
     from skeleton_exudyn.solvers.exudyn_backend import ExudynStepper
     from tests.support.trough import trough_surface
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-import track_builder.spec
+import track_builder.layout
 from skeleton_exudyn.run import scene as scene_mod
 from skeleton_exudyn.run.scene import load_scene, scene_with_overrides, track_spec
 from skeleton_exudyn.studies.sweep_file import SweepError, make_runs, run_id
@@ -22,14 +22,14 @@ SCENES = ROOT / "scenes"
 def parses(monkeypatch):
     """The track spec files parsed from here on (an empty spec memo first)."""
     seen: list[tuple[str, dict | None]] = []
-    real = track_builder.spec.load_spec
+    real = track_builder.layout.load_checked_spec
 
     def counting(path, knobs=None):
         seen.append((Path(path).name, knobs))
         return real(path, knobs=knobs)
 
     scene_mod._parsed_spec.cache_clear()
-    monkeypatch.setattr(track_builder.spec, "load_spec", counting)
+    monkeypatch.setattr(track_builder.layout, "load_checked_spec", counting)
     yield seen
     scene_mod._parsed_spec.cache_clear()
 

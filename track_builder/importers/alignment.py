@@ -33,7 +33,8 @@ from scipy.interpolate import make_lsq_spline
 from scipy.spatial import cKDTree
 
 from ..errors import TrackSpecError, clip_text
-from ..spec import LAYOUT_CLEARANCE, MAX_GRADE
+from ..layout import LAYOUT_CLEARANCE
+from ..spec import MAX_GRADE
 from .csvrows import cell_number, csv_rows, header_columns
 from .linefit import PlanFit, fit_plan
 

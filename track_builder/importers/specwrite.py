@@ -1,7 +1,7 @@
 """Writing an imported track as an ordinary spec TOML (with a ``[source]`` table).
 
-The spec text is parsed back with :func:`track_builder.spec.parse_spec` (every check of a
-hand-written spec applies) before anything is written, then written whole through
+The spec text is parsed back with :func:`track_builder.layout.parse_checked_spec` (every
+check of a hand-written spec applies) before anything is written, then written whole through
 :func:`track_builder.files.write_atomic` (the one ``--force`` rule): a refused import
 leaves nothing behind.
 """
@@ -14,7 +14,8 @@ from pathlib import Path
 
 from ..errors import TrackSpecError
 from ..files import loads_toml, write_atomic
-from ..spec import TrackSpec, parse_spec
+from ..layout import parse_checked_spec
+from ..spec import TrackSpec
 from .linefit import PlanFit
 
 
@@ -138,4 +139,4 @@ def checked_text(spec: dict, out: str | Path, header: str = "") -> tuple[str, Tr
     out = Path(out)
     text = toml_text(spec, header)
     data = loads_toml(text, out.name, TrackSpecError)
-    return text, parse_spec(data, out.name, base_dir=out.parent)
+    return text, parse_checked_spec(data, out.name, base_dir=out.parent)

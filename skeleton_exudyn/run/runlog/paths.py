@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from skeleton_exudyn.run.history import logged_paths
-from track_builder.files import OutputError, busy, check_target, temp_name
+from track_builder.files import OutputError, busy, check_target, commit, temp_name
 
 
 def safe_name(name: str) -> str:
@@ -34,7 +34,7 @@ def point_latest(latest: Path, log: Path) -> None:
     try:
         tmp = temp_name(latest, "link")
         os.symlink(log.name, tmp)  # fails on an existing name: never through a link
-        os.replace(tmp, latest)
+        commit(tmp, latest, replace=True)
     except OSError:
         with contextlib.suppress(OSError):
             os.unlink(tmp)

@@ -296,7 +296,7 @@ class RunLogWriter:
                     raise OutputError(
                         f"{self.path}: another run is writing this log now; refusing to replace it"
                     )
-                os.replace(tmp, self.path)
+                commit(tmp, self.path, replace=True)
             else:
                 self._claim(tmp)
         except BaseException as e:
@@ -381,7 +381,7 @@ class RunLogWriter:
                     result=_json_array(self.result),
                     **self.arrays(),
                 )
-            os.replace(tmp, self.path)  # the writer's own file (its lock held until here)
+            commit(tmp, self.path, replace=True)  # the writer's own file (its lock held until here)
         except BaseException as e:
             _unlink_quietly(tmp)  # the segmented log (every row) stays as it was
             if isinstance(e, OSError):
