@@ -24,7 +24,8 @@ from skeleton_exudyn.studies.descent_imu import (
 )
 from track_builder.centerline import CenterLine
 from track_builder.importers import import_descents
-from track_builder.importers.descents import Descent, attitude
+from track_builder.importers.descentcsv import Descent
+from track_builder.importers.descentsmooth import attitude
 from track_builder.importers.truth import aligned_line_errors
 from track_builder.spec import load_spec
 from track_builder.track import resolve_track_path

@@ -17,7 +17,8 @@ from scipy.spatial.transform import Rotation
 
 from track_builder.errors import TrackSpecError
 from track_builder.importers import import_descents
-from track_builder.importers.descents import read_descent, read_timing, smooth_descent
+from track_builder.importers.descentcsv import read_descent, read_timing
+from track_builder.importers.descentsmooth import smooth_descent
 from track_builder.spec import load_spec
 
 G = 9.81

@@ -118,7 +118,7 @@ def aligned_line_errors(truth: CenterLine, recon_spec, step: float = 0.25) -> di
     import dataclasses
     import math
 
-    from .descents import rigid_plan_fit
+    from .descentfuse import rigid_plan_fit
 
     recon = CenterLine(recon_spec)
     s = np.arange(max(truth.s0, recon.s0), min(truth.s_end, recon.s_end), 1.0)
