@@ -8,7 +8,8 @@ import pytest
 
 from track_builder.centerline import CenterLine
 from track_builder.errors import TrackSpecError
-from track_builder.importers.cloud import import_cloud, iter_chunks, read_sample
+from track_builder.importers.cloud import import_cloud
+from track_builder.importers.cloudread import iter_chunks, read_sample
 from track_builder.importers.cloudtruth import sample_cloud
 from track_builder.importers.truth import line_errors, surface_errors
 from track_builder.spec import load_spec

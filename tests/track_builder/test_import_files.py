@@ -15,7 +15,7 @@ from track_builder.centerline import CenterLine
 from track_builder.errors import TrackSpecError
 from track_builder.files import OutputExistsError
 from track_builder.importers.alignment import read_alignment
-from track_builder.importers.cloud import iter_chunks
+from track_builder.importers.cloudread import iter_chunks
 from track_builder.importers.cloudtruth import sample_cloud
 from track_builder.importers.truth import sample_alignment
 from track_builder.spec import load_spec

@@ -90,9 +90,9 @@ def line_errors(truth: CenterLine, recon: CenterLine, step: float = 0.25) -> dic
 def surface_errors(truth_track, recon_track, every: int = 7) -> dict:
     """Cross-section error of a reconstructed track, m: the distance of the true surface's
     grid points (every ``every``-th section, off the ends) to the reconstructed surface
-    (:class:`track_builder.importers.cloud.SurfaceIndex`); RMS, 95th percentile, max, and
+    (:class:`track_builder.importers.cloudsection.SurfaceIndex`); RMS, 95th percentile, max, and
     the RMS over the curves' sections only."""
-    from .cloud import SurfaceIndex
+    from .cloudsection import SurfaceIndex
 
     g = truth_track.grid
     ks = np.arange(every, g.n_sections - every, every)
