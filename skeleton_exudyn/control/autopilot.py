@@ -21,23 +21,30 @@ on the flat floor between two walls it is neutral. The athlete's authority over 
   velocity) and excites the yaw mode.
 
 The gains were tuned on the thesis runner law with lateral coefficients 1.5 / 3.5 per rad.
-Under the blade runner law (``SledParams.runner_law``) the law uses the sled's own model
-instead of those fixed numbers (``_model_terms_nb``):
+The law uses the sled's own model instead of those fixed numbers (``_model_terms_nb``), under
+either runner law (``SledParams.runner_law``):
 
-    c = c_fb (C_tuned / (C_law(v, n) n)) + (a / toe_max) kappa_g - k_slip (psi_b - psi_v)
+    c = c_fb (C_tuned / (C_law(v, n) n)) + (a / toe_max) (kappa_g + r_lat / v)
+        - k_slip (psi_b - psi_v),      r_lat = (-k_u (u - u*) - k_v (u_dot - u*_dot)) / k_r
 
-* gain scheduling: the steering authority is the runners' lateral force per unit of steer,
-  proportional to their lateral coefficient (front + rear, at the present speed and load by
-  the runner law) and to the load factor n = sqrt(1 + (v^2 kappa / g)^2) on the equilibrium
-  line; the feedback c_fb (the lateral and yaw-rate terms) is divided by both, so the loop
-  gain stays the tuned one whether the runners are 5 or 60 per rad stiff and on the straight
-  or at 4 g in a curve; the body-slip term keeps its tuned gain: with stiff runners a body
-  slip is a side force held by the runners, the cornering loss itself (scheduled down with
-  the rest it left about 1 degree of body slip in every arc);
-* feed-forward: a runner pair of half length a on a path of curvature kappa_g (in the
-  tangent plane, kappa (n . Z)) slips by +-a kappa_g at its ends unless it is steered by that
-  angle; the command a kappa_g / toe_max (toe_max the runner steer at full input) steers the
-  runners onto the path, so the feedback only corrects.
+* gain scheduling: the yaw mode's time constant is I v / (a^2 C N), so the yaw loop's
+  bandwidth grows with the runners' lateral coefficient C (front + rear, at the present
+  speed and load by the runner law: cs_front + cs_rear under the thesis law) and with the
+  load factor n = sqrt(1 + (v^2 kappa / g)^2) on the equilibrium line; the feedback c_fb
+  (the lateral and yaw-rate terms) is divided by both, so the yaw loop's bandwidth stays
+  the tuned one whether the runners are 1.5 or 60 per rad stiff and on the straight or at
+  4 g in a curve;
+* kinematic steer: the steady yaw rate of a runner pair of half length a steered by
+  +-toe is v toe / a whatever the runners' stiffness (which sets only how fast it is
+  reached). So the scheduled feedback alone, whose static gain falls as 1 / C, would not
+  deliver the yaw rate the lateral terms ask for (r_lat, the outer loop of the cascade: at
+  30 / 60 per rad the sled stayed on the floor while the line climbed the wall, and rolled);
+  the command a r_lat / (v toe_max) steers it directly, and the path's own curvature
+  kappa_g (in the tangent plane, kappa (n . Z)) by a kappa_g / toe_max, which puts both
+  runner ends on the path (zero geometric slip); the feedback only corrects;
+* the body-slip term keeps its tuned gain: with stiff runners a body slip is a side force
+  held by the runners, the cornering loss itself (scheduled down with the rest it left
+  about 1 degree of body slip in every arc).
 
 The command c in [-1, 1] (+ = yaw left) drives both inputs: M_alpha = c M_alpha_max (frame
 twist -> runner steer), M_HS = c M_HS_max (head).
@@ -113,7 +120,8 @@ def autopilot_command_nb(
     quat (4,), vel (3,) m/s, omega (3,) rad/s in N.  gains (GAIN_ORDER).  tab_s, tab_u,
     speeds : the TargetTable; line_s, line_u : a user line (use_line).  curv (3, n): knot
     stations, curvatures (1/m) and (row 2, first two entries) the line's [s0, s_end].
-    model : the sled-model terms (MODEL_FIELDS; model[0] = 0: none, the fixed-gain law).
+    model : the sled-model terms (MODEL_FIELDS; model[0] = 0: none, the fixed-gain law as
+    tuned).
     out : LAST_FIELDS, written.
     """
     n0, n1, n2 = rec[3], rec[4], rec[5]
@@ -141,14 +149,16 @@ def autopilot_command_nb(
         kappa = interp_nb(ahead, curv[0], curv[1])
     r_ff = ff * speed * kappa * n2
     r = omega[0] * n0 + omega[1] * n1 + omega[2] * n2
-    cmd = -k_u * (u - u_star) - k_v * (u_dot - u_star_dot) - k_r * (r - r_ff)
+    lateral = -k_u * (u - u_star) - k_v * (u_dot - u_star_dot)
+    cmd = lateral - k_r * (r - r_ff)
     if model[0] > 0.0:
         kappa_here = 0.0
         if curv[2, 0] <= s <= curv[2, 1]:
             kappa_here = interp_nb(s, curv[0], curv[1])
         # the body-slip term keeps its tuned gain: under stiff runners body slip is held by
         # side force, which is what the cornering loss is made of
-        cmd = _model_terms_nb(cmd, speed, kappa_here * n2, model) - k_slip * (psi_b - psi_v)
+        cmd = _model_terms_nb(cmd, lateral / max(k_r, 1e-9), speed, kappa_here * n2, model)
+        cmd -= k_slip * (psi_b - psi_v)
     else:
         cmd -= k_slip * (psi_b - psi_v)
     cmd = min(max(cmd, -1.0), 1.0)
@@ -166,12 +176,13 @@ TUNED_CORNERING = 1.5 + 3.5  # 1/rad: front + rear lateral coefficients the gain
 
 
 @njit(cache=True)
-def _model_terms_nb(cmd, speed, kappa_g, model):
+def _model_terms_nb(cmd, r_lateral, speed, kappa_g, model):
     """Scheduled feedback plus feed-forward: the feedback command ``cmd`` scaled by the
     tuned over the present steering authority (the runners' lateral coefficient at the
     present speed and the equilibrium load factor sqrt(1 + (v^2 kappa / g)^2), times that
     load factor), plus the steer that puts both runner ends on the path (zero slip at
-    a kappa_g, kappa_g the path's curvature in the tangent plane, 1/m)."""
+    a kappa_g, kappa_g the path's curvature in the tangent plane, 1/m) and the kinematic
+    steer of the yaw rate r_lateral (rad/s) the lateral terms ask for."""
     g = model[7]
     load = np.sqrt(1.0 + (speed * speed * kappa_g / g) ** 2)
     cs = model[2]
@@ -179,23 +190,28 @@ def _model_terms_nb(cmd, speed, kappa_g, model):
         cs *= load ** (-model[3])
     if model[4] != 0.0:
         cs *= (max(speed, 0.5) / model[5]) ** (-model[4])
-    return cmd * model[1] / (cs * load) + model[6] * kappa_g
+    # steady yaw rate of the runner pair steered by +-toe: v toe / a, whatever the runners'
+    # stiffness (it sets how fast that rate is reached); so the yaw rate the lateral terms
+    # ask for, r_lateral (rad/s), is steered by a r_lateral / (v toe_max) directly and the
+    # scheduled feedback only corrects
+    return cmd * model[1] / (cs * load) + model[6] * (kappa_g + r_lateral / max(speed, 0.5))
 
 
 def model_terms(params: SledParams) -> np.ndarray:
-    """The MODEL_FIELDS vector for a sled: all zero (the fixed-gain law, as tuned) under the
-    thesis runner law; under the blade law the scheduling and feed-forward of
-    ``_model_terms_nb``."""
+    """The MODEL_FIELDS vector for a sled: the scheduling and feed-forward of
+    ``_model_terms_nb`` from its runner law (thesis: constant cs_front + cs_rear; blade:
+    the coefficients with their load and speed exponents)."""
     out = np.zeros(len(MODEL_FIELDS))
-    if params.runner_law == "thesis":
-        return out
+    thesis = params.runner_law == "thesis"
     toe_max = params.toe_per_alpha * params.m_alpha_max / max(params.frame_stiffness, 1e-9)
     out[:] = (
         1.0,
         TUNED_CORNERING,
-        params.blade_cs_front + params.blade_cs_rear,
-        params.lateral_load_exponent,
-        params.lateral_speed_exponent,
+        (params.cs_front + params.cs_rear)
+        if thesis
+        else (params.blade_cs_front + params.blade_cs_rear),
+        0.0 if thesis else params.lateral_load_exponent,
+        0.0 if thesis else params.lateral_speed_exponent,
         params.law_speed_ref,
         params.a / toe_max if toe_max > 0 else 0.0,
         G,

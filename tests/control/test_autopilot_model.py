@@ -1,6 +1,7 @@
-"""The autopilot's sled-model terms (blade runner law): none under the thesis law, the
-feed-forward steer that puts the runner ends on the path, gain scheduling on the runners'
-lateral coefficient and the load, and descents across the lateral law's range."""
+"""The autopilot's sled-model terms (both runner laws): the feed-forward steer that puts the
+runner ends on the path, the kinematic steer of the yaw rate the lateral terms ask for, gain
+scheduling on the runners' lateral coefficient and the load, and descents across the
+lateral law's range."""
 
 from __future__ import annotations
 
@@ -41,14 +42,20 @@ EXTREMES = [
 RUNNERS = ("thesis", "blade")
 
 
-def test_thesis_law_keeps_the_fixed_gain_law() -> None:
-    assert not model_terms(SledParams(runner_law="thesis")).any()
-    m = dict(zip(MODEL_FIELDS, model_terms(SledParams(**BLADE_SLED)), strict=True))
-    p = SledParams(**BLADE_SLED)
-    toe_max = p.toe_per_alpha * p.m_alpha_max / p.frame_stiffness
-    assert m["on"] == 1.0 and m["cs_tuned"] == TUNED_CORNERING
-    assert m["cs_law"] == p.blade_cs_front + p.blade_cs_rear
-    assert m["ff_per_kappa"] == pytest.approx(p.a / toe_max)
+def test_model_terms_follow_the_runner_law() -> None:
+    """Both laws steer from the sled's model: the lateral coefficient is the thesis law's
+    cs_front + cs_rear (no load or speed dependence) or the blade law's, with its exponents."""
+    for law, extra in (("thesis", {"cs_front": 4.0, "cs_rear": 9.0}), ("blade", {})):
+        p = SledParams(**DESCENT_SLED, runner_law=law, lateral_load_exponent=0.2, **extra)
+        m = dict(zip(MODEL_FIELDS, model_terms(p), strict=True))
+        toe_max = p.toe_per_alpha * p.m_alpha_max / p.frame_stiffness
+        assert m["on"] == 1.0 and m["cs_tuned"] == TUNED_CORNERING
+        assert m["ff_per_kappa"] == pytest.approx(p.a / toe_max)
+        if law == "thesis":
+            assert m["cs_law"] == 13.0 and m["e_load"] == 0.0 and m["e_speed"] == 0.0
+        else:
+            assert m["cs_law"] == p.blade_cs_front + p.blade_cs_rear
+            assert m["e_load"] == 0.2
 
 
 def test_body_slip_term_is_not_scheduled(straight) -> None:
@@ -61,22 +68,35 @@ def test_body_slip_term_is_not_scheduled(straight) -> None:
 
 
 def test_feedback_scales_inversely_with_the_lateral_coefficient(straight) -> None:
-    """On a straight (no curvature, load 1) the command's lateral and yaw-rate part is the
-    tuned law's times C_tuned / C_law: halving the runners' stiffness doubles it (the
-    body-slip term is left out here: it is not scheduled)."""
-    st = state_at(straight, 100.0, 0.15, 20.0, yaw=0.01)
+    """On a straight (no curvature, load 1) the command is c = c_fb C_tuned / C + c_kin: the
+    tuned feedback scaled by the runners' stiffness plus the kinematic steer of the yaw rate
+    the lateral terms ask for, a r_lat / (v toe_max), which does not depend on C (the steady
+    yaw rate of a runner pair steered by +-toe is v toe / a at any stiffness). The body-slip
+    term is left out (k_slip = 0): it is not scheduled."""
+    v, du = 20.0, 0.15
+    st = state_at(straight, 100.0, du, v, yaw=0.01)
+    gains = AutopilotGains(k_slip=0.0)
     cmds = {}
-    for cs in (10.0, 20.0, 0.0):
-        params = (
-            SledParams(**DESCENT_SLED, runner_law="thesis")
-            if cs == 0.0
-            else SledParams(**BLADE_SLED, blade_cs_front=cs, blade_cs_rear=2 * cs)
+    for c in (5.0, 30.0, 60.0):
+        law = "thesis" if c == 5.0 else "blade"
+        p = SledParams(
+            **DESCENT_SLED, runner_law=law, blade_cs_front=c / 3, blade_cs_rear=2 * c / 3
         )
-        ap = Autopilot(straight, params, AutopilotGains(k_slip=0.0))
-        cmds[cs] = ap(0.0, st, diag())[0]
-    assert abs(cmds[0.0]) < 100.0  # the tuned law is not saturated here
-    assert cmds[10.0] == pytest.approx(cmds[0.0] * TUNED_CORNERING / 30.0, rel=1e-9)
-    assert cmds[20.0] == pytest.approx(0.5 * cmds[10.0], rel=1e-9)
+        ap = Autopilot(straight, p, gains)
+        cmds[c] = ap(0.0, st, diag())[0] / p.m_alpha_max
+        last = ap.last
+    assert abs(cmds[5.0]) < 1.0  # not saturated
+    # c(C) = A / C + B: three stiffnesses on one line in 1 / C
+    a_fit = (cmds[5.0] - cmds[30.0]) / (1 / 5.0 - 1 / 30.0)
+    b_fit = cmds[30.0] - a_fit / 30.0
+    assert cmds[60.0] == pytest.approx(a_fit / 60.0 + b_fit, rel=1e-9)
+    # B, the kinematic part, from the lateral terms of the gains and the sled's geometry
+    p = SledParams(**DESCENT_SLED)
+    toe_max = p.toe_per_alpha * p.m_alpha_max / p.frame_stiffness
+    lateral = -gains.k_u * (last["u"] - last["u_star"])  # u_dot = u*_dot = 0 on the straight
+    speed = float(np.linalg.norm(st.vel))
+    assert b_fit == pytest.approx(p.a * lateral / (gains.k_r * speed * toe_max), rel=1e-6)
+    assert b_fit < 0 < du  # left of the line: steer right
 
 
 def test_feed_forward_steers_the_runners_onto_the_arc() -> None:
