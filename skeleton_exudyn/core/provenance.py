@@ -309,7 +309,8 @@ PROVENANCE: tuple[Provenance, ...] = (
         None,
         "'thesis' (default: constant mu and C_s, thesis 3.3) or 'blade' (mu and the lateral "
         "coefficient depend on load and speed, form after [schleinitz], [fast], [kietzig]; "
-        "scenes/park_city_blade.toml). Under 'thesis' the blade_* and *_exponent fields are unused",
+        "scenes/park_city_autopilot.toml, the main descent). Under 'thesis' the blade_* and "
+        "*_exponent fields are unused",
     ),
     Provenance(
         "sled.blade_cs_front",

@@ -9,12 +9,12 @@ from skeleton_exudyn.cli.main import main
 
 
 def test_calibrated_values_are_marked(capsys, scenes_dir):
-    assert main(["params", str(scenes_dir / "park_city_blade.toml"), "--json"]) == 0
+    assert main(["params", str(scenes_dir / "park_city_autopilot.toml"), "--json"]) == 0
     rows = {e["name"]: e for e in json.loads(capsys.readouterr().out)["parameters"]}
-    mark = rows["sled.mu_speed_exponent"]["set"]
-    assert mark.startswith("calibrated to Park City") and mark.endswith("source range [-0.5, 0.5]")
+    mark = rows["sled.cd"]["set"]
+    assert mark.startswith("calibrated to Park City") and mark.endswith("source range [0.43, 0.64]")
     assert rows["sled.runner_law"]["value"] == "blade"
-    assert rows["sled.cd"]["set"] == "default"  # not calibrated
+    assert rows["sled.mu_speed_exponent"]["set"] == "default"  # not calibrated
     # the thesis scene keeps the thesis law and nothing calibrated
     assert main(["params", str(scenes_dir / "park_city.toml"), "--json"]) == 0
     rows = {e["name"]: e for e in json.loads(capsys.readouterr().out)["parameters"]}

@@ -119,7 +119,20 @@ def test_feed_forward_steers_the_runners_onto_the_arc() -> None:
     assert ap.last["cmd"] == pytest.approx(ff, abs=0.25 * ff)
 
 
-@pytest.mark.parametrize("overrides", EXTREMES, ids=["soft", "stiff", "stiff-degressive"])
+# the thesis law (constant coefficients, saturation 1) at its tuned values and beyond its
+# range's stiff end (sled.cs_front / cs_rear 0.5-11.5): the fixed-gain law lost the sled at
+# 10 / 20 in the Park City descent
+THESIS_CASES = [
+    {"sled.runner_law": "thesis"},
+    {"sled.runner_law": "thesis", "sled.cs_front": 10.0, "sled.cs_rear": 20.0},
+]
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    EXTREMES + THESIS_CASES,
+    ids=["soft", "stiff", "stiff-degressive", "thesis", "thesis-stiff"],
+)
 def test_banked_curve_across_the_lateral_law(overrides) -> None:
     """The banked curve's entry and arc at 25 m/s with the lateral law at its range ends:
     the sled stays on the ice and within 1.2 m of the target line."""
@@ -156,7 +169,7 @@ def test_park_city_descent_finishes_across_the_lateral_law(overrides, tmp_path) 
     from skeleton_exudyn.run.runlog import read_runlog
 
     scenes = Path(__file__).resolve().parents[2] / "scenes"
-    sc = scene_with_overrides(load_scene(scenes / "park_city_blade.toml"), overrides)
+    sc = scene_with_overrides(load_scene(scenes / "park_city_autopilot.toml"), overrides)
     r = run_scene(sc, out=tmp_path / "run.npz", progress=False)
     assert r["stop_reason"] == "finish", r.get("stop_message")
     delta = np.degrees(read_runlog(r["log"])["delta"])
