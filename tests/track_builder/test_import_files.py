@@ -65,6 +65,7 @@ def test_track_import_refuses_a_link_at_its_outputs_before_the_fit(
     assert f"{link}: exists" in err and "Traceback" not in err
     assert keep.read_text() == "mine\n" and _names(tmp_path) == sorted(["keep.txt", link.name])
     assert main([*argv, "--force"]) == 0
+    assert "imported alignment" in capsys.readouterr().out  # the result on stdout
     assert keep.read_text() == "mine\n" and not link.is_symlink()
     assert load_spec(out).name == "t" and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert _names(tmp_path) == ["keep.txt", "t.png", "t.toml"]

@@ -1,7 +1,7 @@
 """``skeleton track import|example``: the command implementations (see track_builder.cli).
 
-Human text to stderr; with ``--json`` one JSON object on stdout. Bad data raises
-TrackSpecError (file and row/field), which the CLI turns into exit code 2.
+The result to stdout (human text, or with ``--json`` one JSON object); progress on stderr.
+Bad data raises TrackSpecError (file and row/field), which the CLI turns into exit code 2.
 """
 
 from __future__ import annotations
@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import json
 import resource
-import sys
 import time
 from pathlib import Path
 
@@ -20,7 +19,7 @@ def _emit(args: argparse.Namespace, data: dict, lines: list[str]) -> None:
     if getattr(args, "json", False):
         print(json.dumps(data))
     else:
-        print("\n".join(lines), file=sys.stderr)
+        print("\n".join(lines))
 
 
 def _peak_mb() -> float:
