@@ -22,6 +22,7 @@ from skeleton_exudyn.core.sensors import default_mapping, read_calibration
 from skeleton_exudyn.run.runlog import read_runlog
 from skeleton_exudyn.ui.sensor_sim import UdpSender, stream_profile
 from tests.conftest import SCENES
+from tests.support.lockstep import LockstepReceiver
 from tests.support.udp import JsonListener
 
 SCENE = (SCENES / "straight_incline.toml").read_text()  # every test gives --duration
@@ -78,26 +79,36 @@ def faulty_profile() -> ForceProfile:
     return ForceProfile(t, f, 100.0, 1.2, faults)
 
 
-def test_play_with_a_faulty_sensor_stream_keeps_every_step(scene, tmp_path, capsys):
+def test_play_with_a_faulty_sensor_stream_keeps_every_step(scene, tmp_path, capsys, monkeypatch):
+    """The stream is in lockstep with the physics steps (``tests.support.lockstep``): real
+    datagrams over 127.0.0.1, but on a virtual clock of one step per poll, so the faults hit
+    the same steps however loaded the machine is."""
     port = free_port()
     out = tmp_path / "play.npz"
-    with Streaming(faulty_profile(), port):
-        code = main(
-            [
-                "play",
-                str(scene),
-                "--input",
-                "sensors",
-                "--sensor-udp",
-                f"127.0.0.1:{port}",
-                "--duration",
-                "3",
-                "--out",
-                str(out),
-                "--mute",
-                "--json",
-            ]
-        )
+    receivers = []
+
+    def lockstep(config):
+        receivers.append(LockstepReceiver(config.host, config.port, faulty_profile(), 0.01))
+        return receivers[-1]
+
+    monkeypatch.setattr("skeleton_exudyn.ui.sensors.open_receiver", lockstep)
+    code = main(
+        [
+            "play",
+            str(scene),
+            "--input",
+            "sensors",
+            "--sensor-udp",
+            f"127.0.0.1:{port}",
+            "--duration",
+            "3",
+            "--out",
+            str(out),
+            "--mute",
+            "--json",
+        ]
+    )
+    assert len(receivers) == 1 and receivers[0].polls == 300  # one poll per step
     assert code == 0
     res = json.loads(capsys.readouterr().out)
     log = read_runlog(out)
