@@ -30,6 +30,7 @@ import pygame
 
 from skeleton_exudyn.analysis.telemetry import rotation_matrices
 from skeleton_exudyn.ui.camera import CAMERAS, Camera, CameraRig, TrackLine
+from skeleton_exudyn.ui.frame_budget import ScalePicker
 from skeleton_exudyn.ui.hud import Hud
 from skeleton_exudyn.ui.render import ViewState
 from skeleton_exudyn.ui.scene3d import (
@@ -49,7 +50,10 @@ GROUND = (0.90, 0.92, 0.95)  # snow below the horizon: the clear colour of every
 LINE_COLOURS = {"start": (0.1, 0.75, 0.2), "finish": (0.85, 0.1, 0.1)}
 SPLIT_COLOUR = (0.95, 0.75, 0.05)
 LABEL_W, LABEL_H = 512, 96
-STAGES = ("submit", "raster", "show", "hud")  # the stages of a picture (GLRenderer.draw)
+# the stages of a picture (GLRenderer.draw): the track window's vertices (pick, cull, write
+# to the buffers), the draw calls, waiting for the rasteriser and the read-back, scale and
+# blit, the HUD
+STAGES = ("upload", "submit", "raster", "show", "hud")
 _SKY_VS = """
 #version 330
 uniform mat4 vp_rot;   // world direction -> clip (the view's rotation and projection)
@@ -321,9 +325,7 @@ class GLRenderer:
             raise ValueError(f"render scale must be auto or one of {SCALES}, got {render_scale!r}")
         self.auto_scale = render_scale == "auto"
         self.scale = 1.0 if self.auto_scale else float(render_scale)
-        self.budget_ms = budget_ms
-        self._cost_ms: float | None = None
-        self._since_change = 0
+        self.picker = ScalePicker(SCALES, budget_ms)
         self._targets: dict[float, tuple] = {}
         self._drawn = 0
         # sums over the pictures drawn: render scale, triangles, CPU ms, wall ms per stage
@@ -359,6 +361,13 @@ class GLRenderer:
         self._sign = gl.program(vertex_shader=_SIGN_VS, fragment_shader=_SIGN_FS)
         self._sign_vao, self._atlas = self._make_signs()
         self._set_static_uniforms(floor_half_width)
+        self.upload_ms = 0.0
+        self.reallocs = 0
+        self._reserve_track_buffers()
+        self.reallocs = 0  # track buffers grown after set-up (none expected)
+        self.scale_changed, self.scale_changes, self._last_scale = False, 0, self.scale
+        for scale in SCALES if self.auto_scale else (self.scale,):
+            self._target(scale)  # made now: a change of scale in play allocates nothing
         self.triangles_drawn = 0
         self.ghost_drawn = False
         self.sled_drawn = False
@@ -462,9 +471,38 @@ class GLRenderer:
             cam.eye - self.origin, cam.forward, cam.up, cam.fov, cam.size, cam.near, cam.far
         )
 
+    def _reserve_track_buffers(self) -> None:
+        """Make the track's vertex and index buffers large enough for the biggest window
+        (no culling) anywhere on the track, so no picture in play allocates them."""
+        s = self.geometry.s
+        rows = max(
+            len(self.geometry.rows(float(st), behind=self.view_behind, ahead=self.view_ahead))
+            for st in np.linspace(s[0], s[-1], 41)
+        )
+        C = self.geometry.columns
+        self._grow_track_buffers(rows * C, 2 * (rows - 1) * (C - 1))
+
+    def _grow_track_buffers(self, verts: int, tris: int) -> None:
+        gl = self.ctx
+        self._max_tris = int(tris * 1.1) + 64
+        self._max_verts = int(verts * 1.1) + 64
+        if self._track_vao is not None:
+            for obj in (self._track_vao, self._track_ibo, self._track_vbo):
+                obj.release()
+        self._track_vbo = gl.buffer(reserve=self._max_verts * 32, dynamic=True)
+        self._track_ibo = gl.buffer(reserve=self._max_tris * 12, dynamic=True)
+        self._track_vao = gl.vertex_array(
+            self._track,
+            [(self._track_vbo, "3f 3f 1f 1f", "in_pos", "in_nrm", "in_s", "in_w")],
+            index_buffer=self._track_ibo,
+            index_element_size=4,
+        )
+        self.reallocs += 1
+
     def _upload_window(self, station: float, cam: Camera | None = None) -> int:
         """Write the track window around ``station`` into the dynamic buffers (only the
         sections ``cam``, in the drawing frame, can see); returns its triangles."""
+        t0 = time.perf_counter()
         verts, tris = self.geometry.window(
             station,
             behind=self.view_behind,
@@ -472,24 +510,12 @@ class GLRenderer:
             camera=cam if self.cull else None,
         )
         n = len(tris)
-        if n > self._max_tris or len(verts) > self._max_verts:
-            gl = self.ctx
-            self._max_tris = int(n * 1.3) + 64
-            self._max_verts = int(len(verts) * 1.3) + 64
-            if self._track_vao is not None:
-                for obj in (self._track_vao, self._track_ibo, self._track_vbo):
-                    obj.release()
-            self._track_vbo = gl.buffer(reserve=self._max_verts * 32, dynamic=True)
-            self._track_ibo = gl.buffer(reserve=self._max_tris * 12, dynamic=True)
-            self._track_vao = gl.vertex_array(
-                self._track,
-                [(self._track_vbo, "3f 3f 1f 1f", "in_pos", "in_nrm", "in_s", "in_w")],
-                index_buffer=self._track_ibo,
-                index_element_size=4,
-            )
+        if n > self._max_tris or len(verts) > self._max_verts:  # reserved: not expected
+            self._grow_track_buffers(len(verts), n)
         if n:  # nothing in sight (e.g. a camera facing the sky): nothing to write
             self._track_vbo.write(verts)
             self._track_ibo.write(tris)
+        self.upload_ms = (time.perf_counter() - t0) * 1e3
         return n
 
     def _draw_sled(self, vp: np.ndarray, pos: np.ndarray, quat: np.ndarray, tint) -> None:
@@ -510,6 +536,10 @@ class GLRenderer:
         local = self._local(cam)
         vp = local.projection_matrix() @ local.view_matrix()
         gl = self.ctx
+        n = self._upload_window(view.s, local)
+        if self.auto_scale:
+            # the triangles are known now: the scale this picture fits the budget at
+            self.scale = self.picker.choose(self.scale, n)
         fbo, size = self._target()[:2]
         fbo.use()
         gl.viewport = (0, 0, *size)
@@ -518,7 +548,6 @@ class GLRenderer:
         gl.disable(mgl.BLEND)
         gl.enable(mgl.DEPTH_TEST)
         gl.depth_func = "<="
-        n = self._upload_window(view.s, local)
         t = self._track
         t["mvp"].write(_f32(vp))
         t["eye"].value = tuple(local.eye)
@@ -563,15 +592,16 @@ class GLRenderer:
         self.last_camera = cam
         return cam
 
-    def _target(self) -> tuple:
+    def _target(self, scale: float | None = None) -> tuple:
         """(framebuffer, its size, RGBA read buffer, the surface on that buffer, window-size
-        surface or None) of the current render scale."""
-        t = self._targets.get(self.scale)
+        surface or None) of render scale ``scale`` (None: the current one)."""
+        scale = self.scale if scale is None else scale
+        t = self._targets.get(scale)
         if t is None:
             gl = self.ctx
             size = (
-                max(1, round(self.size[0] * self.scale)),
-                max(1, round(self.size[1] * self.scale)),
+                max(1, round(self.size[0] * scale)),
+                max(1, round(self.size[1] * scale)),
             )
             fbo = gl.framebuffer(
                 color_attachments=[gl.renderbuffer(size, 4)],
@@ -583,7 +613,10 @@ class GLRenderer:
             buf = bytearray(size[0] * size[1] * 4)
             img = pygame.image.frombuffer(buf, size, "RGBX")
             big = None if size == self.size else pygame.Surface(self.size, 0, img)
-            t = self._targets[self.scale] = (fbo, size, buf, img, big)
+            fbo.use()
+            fbo.clear(*GROUND, 1.0, depth=1.0)
+            fbo.read_into(buf, components=4, alignment=1)  # the driver's first-use work now
+            t = self._targets[scale] = (fbo, size, buf, img, big)
         return t
 
     @property
@@ -599,34 +632,22 @@ class GLRenderer:
         rgba = np.frombuffer(buf, dtype=np.uint8).reshape(size[1], size[0], 4)
         return np.ascontiguousarray(rgba[:, :, :3])
 
-    def _adapt(self, cost_ms: float) -> None:
-        """Dynamic resolution: move along :data:`SCALES` by the wall time of the pictures
-        (render, read-back, scale and blit, ms): one step down while its running mean is
-        over ``budget_ms``, one up below 40 % of it (the next scale up costs up to 1.8
-        times as much: no back and forth)."""
-        self._since_change += 1
-        ema = self._cost_ms
-        self._cost_ms = cost_ms if ema is None else 0.9 * ema + 0.1 * cost_ms
-        if self._since_change < 30:
-            return
-        i = SCALES.index(self.scale)
-        if self._cost_ms > self.budget_ms and i + 1 < len(SCALES):
-            self.scale = SCALES[i + 1]
-        elif self._cost_ms < 0.4 * self.budget_ms and i > 0:
-            self.scale = SCALES[i - 1]
-        else:
-            return
-        self._cost_ms, self._since_change = None, 0
-
     def draw(self, surface: pygame.Surface, view: ViewState) -> None:
         """Paint the picture of ``view`` and the HUD onto ``surface`` (the window's size).
 
-        Wall ms of each stage go into :attr:`stage_ms`: ``submit`` (the Python side and the
-        driver's vertex work, in this thread), ``raster`` (waiting for the rasteriser's
-        threads and the read-back), ``show`` (scale to the window and blit), ``hud``."""
+        Wall ms of each stage go into :attr:`stage_ms`: ``upload`` (the track window's
+        vertices picked, culled and written to the buffers), ``submit`` (the rest of the
+        Python side and the driver's vertex work, in this thread), ``raster`` (waiting for
+        the rasteriser's threads and the read-back), ``show`` (scale to the window and
+        blit), ``hud``."""
         t0, c0 = time.perf_counter(), time.process_time()
-        self.render(view)
+        self.render(view)  # picks the render scale (auto) once the triangles are known
+        # the first picture at a new render scale (counted: is a change itself slow?)
+        self.scale_changed = self._drawn > 0 and self.scale != self._last_scale
+        self.scale_changes += int(self.scale_changed)
+        self._last_scale = self.scale
         t1 = time.perf_counter()
+        up = self.upload_ms * 1e-3
         fbo, size, buf, img, big = self._target()
         fbo.read_into(buf, components=4, alignment=1)
         t2 = time.perf_counter()
@@ -640,10 +661,10 @@ class GLRenderer:
         if self.auto_scale:
             # wall time: what the frame budget is made of, stretched when the machine is
             # shared (a lower scale then also takes less of the others' cores)
-            self._adapt((t3 - t0) * 1e3)
+            self.picker.observe(self.scale, self.triangles_drawn, (t3 - t0) * 1e3)
         self.hud.draw(surface, view, self.camera_name, show_map=self.show_map)
         t4 = time.perf_counter()
-        stages = np.array([t1 - t0, t2 - t1, t3 - t2, t4 - t3]) * 1e3
+        stages = np.array([up, t1 - t0 - up, t2 - t1, t3 - t2, t4 - t3]) * 1e3
         self.stage_ms = dict(zip(STAGES, stages.tolist(), strict=True))
         self._drawn += 1
         self._sums += np.concatenate([[self.scale, self.triangles_drawn, cost], stages])
@@ -658,6 +679,8 @@ class GLRenderer:
             "render_scale_mean": float(mean[0]),
             "triangles_mean": float(mean[1]),
             "render_cpu_ms_mean": float(mean[2]),
+            "track_buffer_reallocs": self.reallocs,
+            "render_scale_changes": self.scale_changes,
         }
         out.update({f"{k}_ms_mean": float(v) for k, v in zip(STAGES, mean[3:], strict=True)})
         return out

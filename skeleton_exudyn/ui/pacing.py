@@ -14,6 +14,7 @@ from __future__ import annotations
 import gc
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +23,7 @@ from typing import Any
 import numpy as np
 
 SPEEDS = (0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
+COUNT_PARTS = ("steps", "scale_change")  # frame parts that are counts, not wall times
 
 
 def next_speed(speed: float, steps: int) -> float:
@@ -47,6 +49,12 @@ class Pacer:
 
     Lag of a frame (wall s) = how long ago the next physics step was due, after the frame's
     steps; 0 while the loop keeps pace.
+
+    spread : spread a catch-up over the next frames: a frame takes at most one step more
+    than the median wall period of the last 15 frames asks for (a single slow frame does not
+    move that median, so the frame after it is not made slow too by a heap of steps; a
+    lasting slowdown raises it, so the simulation keeps pace). Without it (the default) a
+    frame takes all the steps due, up to ``max_catchup``.
     """
 
     def __init__(
@@ -58,6 +66,7 @@ class Pacer:
         resync_after: float = 0.5,
         max_catchup: float = 0.1,
         clock: Callable[[], float] = time.perf_counter,
+        spread: bool = False,
     ) -> None:
         if not (dt > 0 and speed > 0):
             raise ValueError(f"dt and speed must be > 0, got dt={dt!r}, speed={speed!r}")
@@ -71,11 +80,14 @@ class Pacer:
         self.lag = 0.0
         self.lags: list[float] = []
         self.paused = False
+        self.spread = spread
+        self._gaps: deque[float] = deque(maxlen=15)  # wall s between frames (spread)
         self.start(0.0)
 
     def start(self, sim_t: float) -> None:
         """Anchor: simulated time ``sim_t`` is now."""
         self._wall0, self._sim0 = self.clock(), sim_t
+        self._last_due: float | None = None
 
     def target(self) -> float:
         """Simulated time the wall clock asks for, s."""
@@ -85,8 +97,15 @@ class Pacer:
         """Physics steps to take now (0 while paused), capped by ``max_catchup``."""
         if self.paused:
             return 0
-        n = math.floor((self.target() - sim_t) / self.dt + 1e-9)
+        now = self.clock()
+        n = math.floor((self._sim0 + self.speed * (now - self._wall0) - sim_t) / self.dt + 1e-9)
         cap = max(1, math.ceil(self.max_catchup * self.speed / self.dt))
+        if self.spread:
+            if self._last_due is not None:
+                self._gaps.append(now - self._last_due)
+            self._last_due = now
+            if self._gaps:
+                cap = min(cap, math.ceil(self.period * self.speed / self.dt - 1e-9) + 1)
         return int(min(max(n, 0), cap))
 
     def frame_done(self, sim_t: float) -> float:
@@ -105,6 +124,12 @@ class Pacer:
             self.resyncs += 1
             self.start(sim_t)
         return lag
+
+    @property
+    def period(self) -> float:
+        """Median wall s between the last frames (``spread`` only; 0 before two frames)."""
+        gaps = sorted(self._gaps)
+        return gaps[len(gaps) // 2] if gaps else 0.0
 
     @property
     def late(self) -> bool:
@@ -174,6 +199,51 @@ class FrameTimes:
     frame: list[float] = field(default_factory=list)
     start: list[float] = field(default_factory=list)
     cpu: list[float] = field(default_factory=list)
+    parts: dict[str, list[float]] = field(default_factory=dict)
+
+    def add_parts(self, parts: dict[str, float]) -> None:
+        """The wall s (or counts) of the named parts of the frame just recorded: physics,
+        log, picture stages, ... (a part missing in a frame counts 0 there)."""
+        n = len(self.frame)
+        for name, value in parts.items():
+            column = self.parts.setdefault(name, [])
+            column.extend([0.0] * (n - 1 - len(column)))
+            column.append(float(value))
+
+    def _part_columns(self) -> dict[str, np.ndarray]:
+        n = len(self.frame)
+        return {k: np.asarray(v + [0.0] * (n - len(v))) for k, v in self.parts.items()}
+
+    def slow_frames(self, settle: float = 1.0, budget: float = 0.020) -> dict[str, Any]:
+        """What made the frames over ``budget`` s slow (after the first ``settle`` s): the
+        mean of each part over the slow frames (``slow_parts_ms``), each part's median over
+        all frames (``parts_ms_median``), and per part the slow frames in which it grew
+        most over its median (``slow_causes``: the cause of each slow frame). Counts
+        (``steps``) are reported as they are, not in ms."""
+        if not self.frame or not self.parts:
+            return {}
+        f, s = np.asarray(self.frame), np.asarray(self.start)
+        cols = self._part_columns()
+        slow = (f > budget) & (s >= s[0] + settle)
+        scale = {k: 1.0 if k in COUNT_PARTS else 1e3 for k in cols}
+        med = {k: float(np.median(v)) for k, v in cols.items()}
+        causes: dict[str, int] = {}
+        timed = [k for k in cols if k not in COUNT_PARTS]
+        if timed:
+            excess = np.stack([cols[k] - med[k] for k in timed])
+            rest = f - sum(cols[k] for k in timed)  # what no part measured
+            excess = np.vstack([excess, rest - np.median(rest)])
+            names = [*timed, "unmeasured"]
+            for i in np.argmax(excess[:, slow], axis=0) if slow.any() else []:
+                causes[names[i]] = causes.get(names[i], 0) + 1
+        return {
+            "slow_parts_ms": {
+                k: round(float(v[slow].mean() * scale[k]), 3) if slow.any() else 0.0
+                for k, v in cols.items()
+            },
+            "parts_ms_median": {k: round(med[k] * scale[k], 3) for k in cols},
+            "slow_causes": causes,
+        }
 
     def stats(self, settle: float = 1.0, budget: float = 0.020) -> dict[str, float]:
         """Means and maxima in ms; ``frame_ms_max`` and ``slow_frames`` (frames over
@@ -201,6 +271,18 @@ class FrameTimes:
                 frame_cpu_ms_mean=float(c.mean() * 1e3),
                 frame_cpu_ms_p95=float(np.percentile(c, 95) * 1e3),
             )
+        if len(self.start) > 2:
+            # start to start: what the eye sees (the frame's work plus its sleep, overslept
+            # when the machine is shared)
+            s = np.asarray(self.start)
+            gap = np.diff(s)[s[1:] >= s[0] + settle]
+            if len(gap):
+                out.update(
+                    interval_ms_p95=float(np.percentile(gap, 95) * 1e3),
+                    interval_ms_max=float(gap.max() * 1e3),
+                    slow_intervals=int(np.count_nonzero(gap > budget)),
+                )
+        out.update(self.slow_frames(settle, budget))
         return out
 
 

@@ -129,6 +129,7 @@ class PlayLoop:
         self.ghost, self.sound, self.rumble, self.frame_gc = ghost, sound, rumble, frame_gc
         self.results: list[dict[str, Any]] = []
         self.frame_times = FrameTimes()
+        self._draw_parts: dict[str, float] = {}
 
     def run(self) -> dict[str, Any]:
         """Play until quit (or, without ``hold_at_end``, until the run ends); return the
@@ -136,7 +137,7 @@ class PlayLoop:
         opts = self.options
         self._start_attempt(0)
         session = self.session
-        pacer = self.pacer = Pacer(session.stepper.dt, opts.speed, clock=self.clock)
+        pacer = self.pacer = Pacer(session.stepper.dt, opts.speed, clock=self.clock, spread=True)
         pacer.start(session.t)
         wall_start = self.clock()
         quit_, warming = False, True
@@ -153,6 +154,8 @@ class PlayLoop:
                     break
                 self._apply_keys(keys)
                 session = self.session
+                before = _session_walls(session)
+                due, t_steps = 0, self.clock()
                 if session.stop_reason is None:
                     due = pacer.steps_due(session.t)
                     self._steps(due)
@@ -168,21 +171,26 @@ class PlayLoop:
                     else:
                         pacer.frame_done(session.t)
                 ended = session.stop_reason is not None
+                parts = self._step_parts(session, before, due, self.clock() - t_steps)
                 self._feel()
                 if self.telemetry is not None:
                     self.telemetry.offer(self._telemetry_record)
                 self._draw(_end_message(session) if ended else "")
                 if hasattr(self.device, "frame_shown"):
                     self.device.frame_shown()
-                self.frame_times.frame.append(self.clock() - frame_start)
-                self.frame_times.start.append(frame_start - wall_start)
-                self.frame_times.cpu.append(time.process_time() - cpu_start)
+                parts.update(self._draw_parts)
+                if self.frame_gc is not None and not (ended and not opts.hold_at_end):
+                    t_gc = self.clock()
+                    self.frame_gc.idle(frame_start + 1.0 / opts.fps - t_gc)
+                    parts["gc"] = self.clock() - t_gc
+                ft = self.frame_times
+                ft.frame.append(self.clock() - frame_start)
+                ft.start.append(frame_start - wall_start)
+                ft.cpu.append(time.process_time() - cpu_start)
+                ft.add_parts(parts)
                 if ended and not opts.hold_at_end:
                     break
                 rest = frame_start + 1.0 / opts.fps - self.clock()
-                if self.frame_gc is not None:
-                    self.frame_gc.idle(rest)
-                    rest = frame_start + 1.0 / opts.fps - self.clock()
                 if rest > 0:
                     self.sleep(rest)
         except KeyboardInterrupt as e:
@@ -259,6 +267,13 @@ class PlayLoop:
             self.gload.add(session.t, session.state.vel, session.state.quat)
             if ended is not None:
                 return
+
+    @staticmethod
+    def _step_parts(session: Any, before: tuple[float, float], steps: int, wall: float) -> dict:
+        """The physics part of a frame: steps taken, wall s in the stepper, in the log
+        writer, and in the loop's own per-step work (inputs, splits, g-load)."""
+        phys, log = (b - a for a, b in zip(before, _session_walls(session), strict=True))
+        return {"steps": steps, "physics": phys, "log": log, "step_other": wall - phys - log}
 
     def _timing_point(self, name: str, station: float, t: float) -> None:
         """A timing point passed at sim time ``t``: its delta to the ghost and the beep."""
@@ -352,8 +367,22 @@ class PlayLoop:
         )
         t0 = time.perf_counter()
         self.renderer.draw(self.screen, view)
+        t1 = time.perf_counter()
         pygame.display.flip()
-        self.frame_times.draw.append(time.perf_counter() - t0)
+        t2 = time.perf_counter()
+        self.frame_times.draw.append(t2 - t0)
+        stages = getattr(self.renderer, "stage_ms", None)
+        parts = {f"draw_{k}": v * 1e-3 for k, v in stages.items()} if stages else {}
+        parts["draw" if not stages else "draw_other"] = t1 - t0 - sum(parts.values())
+        parts["flip"] = t2 - t1
+        if getattr(self.renderer, "scale_changed", False):
+            parts["scale_change"] = 1
+        self._draw_parts = parts
+
+
+def _session_walls(session: Any) -> tuple[float, float]:
+    """The session's wall s so far in the stepper and in the log writer."""
+    return float(session.step_wall), float(session.log_wall)
 
 
 def _end_message(session: Any) -> str:

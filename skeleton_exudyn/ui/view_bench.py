@@ -254,6 +254,17 @@ PLAY_FIELDS = (
     "raster_ms_mean",
     "show_ms_mean",
     "hud_ms_mean",
+    "upload_ms_mean",
+    "interval_ms_p95",
+    "interval_ms_max",
+    "slow_intervals",
+    "gc_collections",
+    "gc_ms_max",
+    "track_buffer_reallocs",
+    "render_scale_changes",
+    "slow_causes",
+    "slow_parts_ms",
+    "parts_ms_median",
 )
 
 
@@ -264,6 +275,7 @@ def play(args: argparse.Namespace) -> dict[str, Any]:
     in its own process, its log and history in a temporary folder. Frame figures of the
     loop's result (``frame_ms_*`` and ``slow_frames`` count frames after the first second)
     and the load average before and after each case."""
+    import resource
     import subprocess
     import tempfile
 
@@ -284,7 +296,9 @@ def play(args: argparse.Namespace) -> dict[str, Any]:
                     if ghost:
                         cmd += ["--ghost", ghost]
                     load0 = os.getloadavg()
+                    ru0, w0 = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
                     done = subprocess.run(cmd, capture_output=True, text=True, env=env)
+                    ru1, w1 = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
                     try:
                         result = json.loads(done.stdout)
                     except ValueError:
@@ -296,6 +310,9 @@ def play(args: argparse.Namespace) -> dict[str, Any]:
                     case = {"renderer": kind, "size": text, "ghost": bool(ghost)}
                     case["camera"] = args.camera if kind == "gl" else "2d"
                     case.update({k: _rounded(result[k]) for k in PLAY_FIELDS if k in result})
+                    # the whole process (set-up, compile, the play): CPU s against wall s
+                    cpu = ru1.ru_utime + ru1.ru_stime - ru0.ru_utime - ru0.ru_stime
+                    case["process_cpu_s"], case["process_wall_s"] = round(cpu, 2), round(w1 - w0, 2)
                     case["load_average"] = [list(load0), list(os.getloadavg())]
                     cases.append(case)
                     print(json.dumps(case), file=sys.stderr)

@@ -15,7 +15,7 @@ from skeleton_exudyn.core.inputs import ScriptInput, Timeline
 from skeleton_exudyn.run.runlog import RunLogWriter, read_runlog
 from skeleton_exudyn.run.session import RunSession
 from skeleton_exudyn.ui.devices import GameController, KeyboardInput
-from skeleton_exudyn.ui.pacing import LoopOptions, Pacer
+from skeleton_exudyn.ui.pacing import FrameTimes, LoopOptions, Pacer
 from skeleton_exudyn.ui.play import PlayLoop, attempt_path
 from skeleton_exudyn.ui.render import Renderer
 from tests.support.play_loop import META, SIZE, FakeClock, Scheduled, key, script
@@ -103,6 +103,32 @@ def test_pacer_counts_late_frames_when_steps_cost_more_than_real_time():
     assert p.resyncs >= 1 and p.max_lag <= p.resync_after + 0.1 + 1e-9
     # each resync drops the lag: simulated time falls behind the wall clock, by design
     assert sim < clock.now
+
+
+@pytest.mark.parametrize("spread", [False, True])
+def test_a_slow_frame_is_caught_up_over_the_next_frames_when_spread(spread):
+    clock = FakeClock()
+    dt, fps = 0.01, 60.0
+    p = Pacer(dt, 1.0, clock=clock, spread=spread)
+    sim, steps = 0.0, []
+    p.start(sim)
+    for i in range(240):
+        n = p.steps_due(sim)
+        steps.append(n)
+        sim += n * dt
+        p.frame_done(sim)
+        clock.sleep(0.070 if i == 120 else 1.0 / fps)  # one frame of 70 ms
+    after = steps[121:]
+    # 60 fps at 100 Hz: 1 or 2 steps a frame; the 70 ms frame leaves 7 steps due
+    assert max(steps[10:121]) == 2
+    if spread:
+        assert max(after) == 3  # one more than the frames' mean period asks for
+        assert sum(after[:8]) > 8 * 100 / fps  # the backlog shrinks frame by frame
+    else:
+        assert after[0] >= 7
+    # either way the simulated time is back with the wall clock within half a second
+    assert abs(sim - (clock.now - 1.0 / fps)) <= dt + 1e-9
+    assert max(p.lags[160:]) == 0.0
 
 
 def test_pacer_pause_stops_sim_time_and_resume_does_not_catch_up():
@@ -333,3 +359,27 @@ def test_splits_shown_live_match_the_logged_crossings(tmp_path, screen):
     assert list(shown) == list(result["splits"]) == ["T1", "T2", "T3"]
     for name, t in shown.items():
         assert t == pytest.approx(result["splits"][name], abs=1e-12)
+
+
+def test_each_slow_frame_is_put_down_to_the_part_that_grew_most():
+    ft = FrameTimes()
+    for i in range(200):
+        physics, raster, steps = 0.002, 0.008, 2
+        if i == 100:
+            physics, steps = 0.015, 10  # a catch-up
+        if i == 150:
+            raster = 0.020  # a slow picture
+        extra = 0.012 if i == 180 else 0.0  # time no part measured
+        ft.frame.append(physics + raster + 0.001 + extra)
+        ft.start.append(i / 60.0)
+        ft.add_parts({"steps": steps, "physics": physics, "draw_raster": raster})
+    ft.add_parts({"gc": 0.0})  # a part first seen late counts 0 in the frames before
+    out = ft.stats()
+    assert out["slow_frames"] == 3
+    assert out["slow_causes"] == {"physics": 1, "draw_raster": 1, "unmeasured": 1}
+    assert out["parts_ms_median"]["steps"] == 2.0 and out["parts_ms_median"]["physics"] == 2.0
+    assert out["slow_parts_ms"]["steps"] == pytest.approx((10 + 2 + 2) / 3, abs=1e-3)
+    assert out["slow_parts_ms"]["gc"] == 0.0
+    # a frame in the first second is never slow
+    ft.frame[10] = 1.0
+    assert ft.stats()["slow_frames"] == 3

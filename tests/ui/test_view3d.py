@@ -20,6 +20,7 @@ import pytest
 
 from skeleton_exudyn.analysis.telemetry import rotation_matrices
 from skeleton_exudyn.ui.camera import Camera, CameraRig, TrackLine
+from skeleton_exudyn.ui.frame_budget import ScalePicker
 from skeleton_exudyn.ui.render import Renderer, ViewState
 from skeleton_exudyn.ui.scene3d import TrackGeometry, line_points, sled_mesh
 from tests.support.play_track import TIMING, SlidingPoint, make_grid
@@ -347,12 +348,12 @@ def test_without_an_opengl_context_the_2d_view_is_used(monkeypatch, screen, caps
 def test_dynamic_resolution_steps_down_when_pictures_cost_too_much(ctx, grid, screen):
     r = renderer(ctx, grid, render_scale="auto", budget_ms=5.0)
     assert r.scale == 1.0
-    for _ in range(31):
-        r._adapt(20.0)  # 20 ms per picture against 5
-    assert r.scale == 0.75
-    r.auto_scale = False  # this picture's own cost must not move the scale here
+    # 5.5 ms per picture at scale 1 against 5 (here none of it per triangle): the next
+    # picture is drawn at 3/4 (predicted 5.5 x 0.56 = 3.1 ms)
+    r.picker.k = 0.0
+    r.picker.observe(1.0, 1000, 5.5)
     r.draw(screen, view_at(20.0))
-    r.auto_scale = True
+    assert r.scale == 0.75
     assert r.frame_rgb().shape == (135, 240, 3)  # rendered at 3/4, shown at window size
     stats = r.stats()
     assert stats["render_scale_mean"] == 0.75 and stats["triangles_mean"] > 1000
@@ -363,9 +364,12 @@ def test_dynamic_resolution_steps_down_when_pictures_cost_too_much(ctx, grid, sc
     np.testing.assert_allclose(
         img[60:120, 100:220].mean(axis=(0, 1)), small[45:90, 75:165].mean(axis=(0, 1)), atol=6
     )
-    for _ in range(31):
-        r._adapt(1.0)
-    assert r.scale == 1.0
+    r.picker = ScalePicker(r.picker.scales, 5.0)  # cheap pictures now: back up to 1 after the hold
+    r.picker.k = 0.0
+    for _ in range(r.picker.hold):
+        assert r.picker.choose(0.75, 1000) == 0.75
+        r.picker.observe(0.75, 1000, 0.5)
+    assert r.picker.choose(0.75, 1000) == 1.0
     with pytest.raises(ValueError, match="render scale"):
         renderer(ctx, grid, render_scale=0.6)
 

@@ -1,0 +1,127 @@
+"""The render scale of the next picture, chosen before it is drawn (no OpenGL here).
+
+A software rasteriser's picture costs about ``p(scale) + k n`` ms of wall time: a part
+that grows with the pixels drawn (llvmpipe's per-pixel work, the read-back, the scale to
+the window) and a part per triangle of the track window (the vertex work, the window's
+upload), ``n`` triangles. The triangles of the next picture are known before it is drawn
+(the window is picked and culled first), so the scale can be lowered *before* a picture
+that would miss the budget, instead of after a run of slow pictures.
+
+:class:`ScalePicker` keeps, per scale, a running estimate of ``p`` (from
+the running means of its triangles and cost, ``p = cost - k n``) and estimates ``k``
+from how the cost follows the triangles at the scale drawn; a scale not
+drawn lately is estimated from the one drawn, in proportion to the pixels. Going down is
+immediate (to the largest scale predicted inside the budget); going up waits ``hold``
+pictures after a change and needs a prediction below ``up_margin`` of the budget (the
+next scale up costs up to 1.8 times as much: no back and forth).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+# ms per triangle before any is measured: llvmpipe at idle, 2.5 ms of vertex work for 8 664
+# triangles, plus the rasteriser's set-up (13.9 k instead of 15.9 k triangles: 1.9 ms less CPU)
+K_PRIOR_MS = 0.5e-3
+K_MAX_MS = 4.0e-3  # the slope is held within [0, K_MAX_MS] (a burst of load is no slope)
+
+
+class ScalePicker:
+    """Chooses the render scale of each picture from a prediction of its wall time.
+
+    scales : the render scales, largest first.  budget_ms : wall ms a picture may take.
+    up_margin : a step up needs a prediction below this fraction of the budget.  hold :
+    pictures after a change before a step up.  rate : weight of a new picture in the
+    running estimates.  stale : pictures after which a scale's own estimate is replaced
+    by one from the scale last drawn.
+    """
+
+    def __init__(
+        self,
+        scales: Sequence[float] = (1.0, 0.75, 0.5),
+        budget_ms: float = 12.0,
+        *,
+        up_margin: float = 0.7,
+        hold: int = 30,
+        rate: float = 0.15,
+        stale: int = 300,
+    ) -> None:
+        if list(scales) != sorted(scales, reverse=True) or not scales:
+            raise ValueError(f"scales must be given largest first, got {scales!r}")
+        self.scales = tuple(float(s) for s in scales)
+        self.budget_ms, self.up_margin, self.hold = budget_ms, up_margin, hold
+        self.rate, self.stale = rate, stale
+        self.k = K_PRIOR_MS
+        # running means of (triangles, cost ms) per scale
+        self._level: dict[float, tuple[float, float]] = {}
+        self._seen: dict[float, int] = {}  # picture count when each scale was last drawn
+        self._n = 0  # pictures observed
+        self._since_change = 0
+        # running moments of (triangles, cost) at the scale drawn, for the slope k
+        self._mom: tuple[float, float, float, float, float] | None = None
+        self.predicted_ms = 0.0  # the prediction of the last chosen picture
+
+    def p(self, scale: float) -> float | None:
+        """The pixel part of a picture's cost at ``scale``, ms (None: nothing measured)."""
+        own = self._level.get(scale)
+        if own is None or self._n - self._seen[scale] > self.stale:
+            if not self._seen:
+                return None
+            last = max(self._seen, key=self._seen.get)  # the scale drawn last
+            n, c = self._level[last]
+            return (c - self.k * n) * (scale / last) ** 2
+        n, c = own
+        return c - self.k * n
+
+    def predict(self, scale: float, triangles: int) -> float | None:
+        """Predicted wall ms of a picture at ``scale`` with ``triangles`` (None: unknown)."""
+        p = self.p(scale)
+        return None if p is None else p + self.k * triangles
+
+    def choose(self, current: float, triangles: int) -> float:
+        """The scale of the next picture, drawn at ``current`` so far, with ``triangles``."""
+        now = self.predict(current, triangles)
+        if now is None:
+            return current
+        i = self.scales.index(current)
+        pick = current
+        if now > self.budget_ms:
+            pick = self.scales[-1]
+            for s in self.scales[i + 1 :]:
+                if self.predict(s, triangles) <= self.budget_ms:
+                    pick = s
+                    break
+        elif i > 0 and self._since_change >= self.hold:
+            up = self.scales[i - 1]
+            if self.predict(up, triangles) <= self.up_margin * self.budget_ms:
+                pick = up
+        if pick != current:
+            self._since_change = 0
+        self.predicted_ms = float(self.predict(pick, triangles))
+        return pick
+
+    def observe(self, scale: float, triangles: int, cost_ms: float) -> None:
+        """A picture at ``scale`` with ``triangles`` took ``cost_ms`` wall ms."""
+        self._n += 1
+        self._since_change += 1
+        n, c = float(triangles), float(cost_ms)
+        old = self._level.get(scale)
+        if old is None or self._n - 1 - self._seen[scale] > self.stale:
+            self._level[scale] = (n, c)
+            self._mom = None  # the slope is measured at one scale at a time
+        else:
+            a = self.rate
+            self._level[scale] = (old[0] + a * (n - old[0]), old[1] + a * (c - old[1]))
+        self._seen[scale] = self._n
+        if self._mom is None or self._mom[4] != scale:
+            self._mom = (n, c, 0.0, 0.0, scale)
+            return
+        mn, mc, vn, cnc, _ = self._mom
+        b = 0.05  # slower than the level: a slope needs many pictures
+        dn, dc = n - mn, c - mc
+        mn, mc = mn + b * dn, mc + b * dc
+        vn = (1 - b) * (vn + b * dn * dn)
+        cnc = (1 - b) * (cnc + b * dn * dc)
+        self._mom = (mn, mc, vn, cnc, scale)
+        if vn > 300.0**2:  # the triangles vary enough to see the slope
+            self.k = min(max(cnc / vn, 0.0), K_MAX_MS)

@@ -1,0 +1,65 @@
+"""The render scale chosen before a picture, from its predicted cost (no OpenGL)."""
+
+from __future__ import annotations
+
+import pytest
+
+from skeleton_exudyn.ui.frame_budget import ScalePicker
+
+SCALES = (1.0, 0.75, 0.5)
+
+
+def cost(scale: float, triangles: int) -> float:
+    """A software rasteriser's picture, ms: 14 ms of pixels at scale 1, 0.4 us a triangle."""
+    return 14.0 * scale**2 + 0.4e-3 * triangles
+
+
+def drive(picker: ScalePicker, tris: list[int], scale: float = 1.0) -> list[tuple]:
+    """Pictures with these triangle counts: (scale chosen, cost) of each."""
+    out = []
+    for n in tris:
+        scale = picker.choose(scale, n)
+        c = cost(scale, n)
+        picker.observe(scale, n, c)
+        out.append((scale, c))
+    return out
+
+
+def test_the_scale_drops_before_a_picture_with_more_triangles_would_miss_the_budget():
+    picker = ScalePicker(SCALES, budget_ms=12.0)
+    # triangles vary around 6000 (the slope is learnt from them), then jump to 12000 in
+    # one picture (a curve comes into view): 0.75 costs 7.9 + 4.8 = 12.7 ms there
+    tris = [6000 + (i % 7) * 300 for i in range(400)] + [12000] * 50
+    shots = drive(picker, tris, scale=0.75)
+    assert picker.k == pytest.approx(0.4e-3, rel=0.1)
+    assert [s for s, _ in shots[:400]] == [0.75] * 400  # 7.9 + 2.4..3.1 ms: inside 12
+    assert cost(0.75, 12000) > 12.0  # drawn at the old scale it would miss the budget
+    assert shots[400][0] == 0.5  # the jump is met at once, before it is drawn
+    assert all(c <= 12.0 for _, c in shots)
+
+
+def test_from_full_scale_only_the_first_picture_misses_the_budget():
+    shots = drive(ScalePicker(SCALES, budget_ms=12.0), [6000 + (i % 7) * 300 for i in range(200)])
+    assert shots[0][0] == 1.0 and shots[0][1] > 12.0
+    assert all(c <= 12.0 for _, c in shots[1:]) and shots[-1][0] in (0.75, 0.5)
+
+
+def test_the_scale_goes_back_up_only_after_the_hold_and_with_margin():
+    picker = ScalePicker(SCALES, budget_ms=12.0, hold=30)
+    shots = drive(picker, [12000] * 40 + [1000] * 200)
+    scales = [s for s, _ in shots]
+    first_up = next(i for i in range(40, len(scales)) if scales[i] > scales[i - 1])
+    assert first_up - 40 <= 30 and scales[first_up] == 0.75
+    # 0.75 with 1000 triangles is predicted at 8.3 ms (under 0.7 x 12); 1.0 at 14.4: it
+    # stays at 0.75
+    assert scales[-1] == 0.75 and all(c <= 12.0 for _, c in shots[first_up:])
+
+
+def test_an_unseen_scale_is_estimated_in_proportion_to_its_pixels():
+    picker = ScalePicker(SCALES, budget_ms=12.0)
+    assert picker.predict(1.0, 5000) is None and picker.choose(1.0, 5000) == 1.0
+    picker.observe(1.0, 0, 16.0)
+    assert picker.predict(0.5, 0) == pytest.approx(4.0)
+    assert picker.predict(0.75, 0) == pytest.approx(9.0)
+    with pytest.raises(ValueError, match="largest first"):
+        ScalePicker((0.5, 1.0))
