@@ -7,17 +7,18 @@ upload), ``n`` triangles. The triangles of the next picture are known before it 
 (the window is picked and culled first), so the scale can be lowered *before* a picture
 that would miss the budget, instead of after a run of slow pictures.
 
-:class:`ScalePicker` keeps, per scale, a running estimate of ``p`` (from
-the running means of its triangles and cost, ``p = cost - k n``) and estimates ``k``
-from how the cost follows the triangles at the scale drawn; a scale not
-drawn lately is estimated from the one drawn, in proportion to the pixels. Going down is
-immediate (to the largest scale predicted inside the budget); going up waits ``hold``
-pictures after a change and needs a prediction below ``up_margin`` of the budget (the
-next scale up costs up to 1.8 times as much: no back and forth).
+:class:`ScalePicker` keeps, per scale, an estimate of ``p`` (the median of ``cost - k n``
+over the last pictures at that scale) and estimates ``k`` from how the cost follows the
+triangles at the scale drawn; a scale not drawn lately is estimated from the one drawn,
+in proportion to the pixels. Going down is immediate (to the largest scale predicted
+inside the budget); going up waits ``hold`` pictures after a change and needs a prediction
+below ``up_margin`` of the budget (the next scale up costs up to 1.8 times as much: no
+back and forth).
 """
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 
 # ms per triangle before any is measured: llvmpipe at idle, 2.5 ms of vertex work for 8 664
@@ -31,9 +32,10 @@ class ScalePicker:
 
     scales : the render scales, largest first.  budget_ms : wall ms a picture may take.
     up_margin : a step up needs a prediction below this fraction of the budget.  hold :
-    pictures after a change before a step up.  rate : weight of a new picture in the
-    running estimates.  stale : pictures after which a scale's own estimate is replaced
-    by one from the scale last drawn.
+    pictures after a change before a step up.  window : pictures whose median gives a
+    scale's ``p`` (one picture stretched by the machine's other programs does not move it;
+    a lasting slowdown does within half the window).  stale : pictures after which a
+    scale's own estimate is replaced by one from the scale last drawn.
     """
 
     def __init__(
@@ -43,17 +45,17 @@ class ScalePicker:
         *,
         up_margin: float = 0.7,
         hold: int = 30,
-        rate: float = 0.15,
+        window: int = 9,
         stale: int = 300,
     ) -> None:
         if list(scales) != sorted(scales, reverse=True) or not scales:
             raise ValueError(f"scales must be given largest first, got {scales!r}")
         self.scales = tuple(float(s) for s in scales)
         self.budget_ms, self.up_margin, self.hold = budget_ms, up_margin, hold
-        self.rate, self.stale = rate, stale
+        self.window, self.stale = window, stale
         self.k = K_PRIOR_MS
-        # running means of (triangles, cost ms) per scale
-        self._level: dict[float, tuple[float, float]] = {}
+        # (triangles, cost ms) of the last pictures per scale
+        self._recent: dict[float, deque[tuple[float, float]]] = {}
         self._seen: dict[float, int] = {}  # picture count when each scale was last drawn
         self._n = 0  # pictures observed
         self._since_change = 0
@@ -61,17 +63,19 @@ class ScalePicker:
         self._mom: tuple[float, float, float, float, float] | None = None
         self.predicted_ms = 0.0  # the prediction of the last chosen picture
 
+    def _level(self, scale: float) -> float:
+        """Median of the recent pictures' ``cost - k n`` at ``scale``, ms."""
+        r = sorted(c - self.k * n for n, c in self._recent[scale])
+        return r[len(r) // 2]
+
     def p(self, scale: float) -> float | None:
         """The pixel part of a picture's cost at ``scale``, ms (None: nothing measured)."""
-        own = self._level.get(scale)
-        if own is None or self._n - self._seen[scale] > self.stale:
+        if scale not in self._recent or self._n - self._seen[scale] > self.stale:
             if not self._seen:
                 return None
             last = max(self._seen, key=self._seen.get)  # the scale drawn last
-            n, c = self._level[last]
-            return (c - self.k * n) * (scale / last) ** 2
-        n, c = own
-        return c - self.k * n
+            return self._level(last) * (scale / last) ** 2
+        return self._level(scale)
 
     def predict(self, scale: float, triangles: int) -> float | None:
         """Predicted wall ms of a picture at ``scale`` with ``triangles`` (None: unknown)."""
@@ -105,13 +109,9 @@ class ScalePicker:
         self._n += 1
         self._since_change += 1
         n, c = float(triangles), float(cost_ms)
-        old = self._level.get(scale)
-        if old is None or self._n - 1 - self._seen[scale] > self.stale:
-            self._level[scale] = (n, c)
-            self._mom = None  # the slope is measured at one scale at a time
-        else:
-            a = self.rate
-            self._level[scale] = (old[0] + a * (n - old[0]), old[1] + a * (c - old[1]))
+        if scale not in self._recent or self._n - 1 - self._seen[scale] > self.stale:
+            self._recent[scale] = deque(maxlen=self.window)
+        self._recent[scale].append((n, c))
         self._seen[scale] = self._n
         if self._mom is None or self._mom[4] != scale:
             self._mom = (n, c, 0.0, 0.0, scale)

@@ -271,6 +271,16 @@ class FrameTimes:
                 frame_cpu_ms_mean=float(c.mean() * 1e3),
                 frame_cpu_ms_p95=float(np.percentile(c, 95) * 1e3),
             )
+            if len(self.start) == len(c):
+                # frames whose own work (CPU s, the rasteriser's threads too) is over the
+                # budget: slow whatever else runs on the machine
+                s = np.asarray(self.start)
+                late_c = c[s >= s[0] + settle]
+                if len(late_c):
+                    out.update(
+                        frame_cpu_ms_max=float(late_c.max() * 1e3),
+                        cpu_slow_frames=int(np.count_nonzero(late_c > budget)),
+                    )
         if len(self.start) > 2:
             # start to start: what the eye sees (the frame's work plus its sleep, overslept
             # when the machine is shared)

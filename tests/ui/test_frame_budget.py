@@ -63,3 +63,13 @@ def test_an_unseen_scale_is_estimated_in_proportion_to_its_pixels():
     assert picker.predict(0.75, 0) == pytest.approx(9.0)
     with pytest.raises(ValueError, match="largest first"):
         ScalePicker((0.5, 1.0))
+
+
+def test_one_picture_stretched_by_other_programs_does_not_move_the_scale():
+    picker = ScalePicker(SCALES, budget_ms=12.0)
+    drive(picker, [6000 + (i % 7) * 300 for i in range(100)], scale=0.75)
+    picker.observe(0.75, 6000, 60.0)  # descheduled for 50 ms
+    assert picker.choose(0.75, 6000) == 0.75
+    for _ in range(5):  # a lasting slowdown does
+        picker.observe(0.75, 6000, 30.0)
+    assert picker.choose(0.75, 6000) == 0.5

@@ -373,9 +373,10 @@ def test_each_slow_frame_is_put_down_to_the_part_that_grew_most():
         ft.frame.append(physics + raster + 0.001 + extra)
         ft.start.append(i / 60.0)
         ft.add_parts({"steps": steps, "physics": physics, "draw_raster": raster})
+    ft.cpu.extend([0.005] * 199 + [0.025])
     ft.add_parts({"gc": 0.0})  # a part first seen late counts 0 in the frames before
     out = ft.stats()
-    assert out["slow_frames"] == 3
+    assert out["slow_frames"] == 3 and out["cpu_slow_frames"] == 1
     assert out["slow_causes"] == {"physics": 1, "draw_raster": 1, "unmeasured": 1}
     assert out["parts_ms_median"]["steps"] == 2.0 and out["parts_ms_median"]["physics"] == 2.0
     assert out["slow_parts_ms"]["steps"] == pytest.approx((10 + 2 + 2) / 3, abs=1e-3)
