@@ -46,23 +46,32 @@ class Hud:
         self.map = _TrackMap(line_xy, int(min(200, h // 3.2)))
         self._cache: dict[tuple, pygame.Surface] = {}
 
-    def _render(self, font: pygame.font.Font, text: str, colour) -> pygame.Surface:
-        key = (id(font), text, colour)
-        surf = self._cache.get(key)
+    def _kept(self, key: tuple, make) -> pygame.Surface:
+        """The surface of ``key``, made by ``make()`` when not kept. The least recently used
+        one goes when 512 are kept (emptying the whole cache instead re-rendered every text
+        and panel of the HUD in one frame, every second or two: the numbers change each
+        frame)."""
+        cache = self._cache
+        surf = cache.pop(key, None)
         if surf is None:
-            if len(self._cache) > 512:
-                self._cache.clear()
-            surf = self._cache[key] = font.render(text, True, colour)
+            if len(cache) >= 512:
+                del cache[next(iter(cache))]
+            surf = make()
+        cache[key] = surf  # the most recently used last
         return surf
+
+    def _render(self, font: pygame.font.Font, text: str, colour) -> pygame.Surface:
+        return self._kept((id(font), text, colour), lambda: font.render(text, True, colour))
 
     def panel(self, surface: pygame.Surface, rect: pygame.Rect) -> None:
         """A dark translucent panel under ``rect`` (one layer per size, kept)."""
-        key = ("panel", rect.size)
-        layer = self._cache.get(key)
-        if layer is None:
-            layer = self._cache[key] = pygame.Surface(rect.size, pygame.SRCALPHA)
+
+        def make() -> pygame.Surface:
+            layer = pygame.Surface(rect.size, pygame.SRCALPHA)
             layer.fill(PANEL)
-        surface.blit(layer, rect.topleft)
+            return layer
+
+        surface.blit(self._kept(("panel", rect.size), make), rect.topleft)
 
     def text(
         self,

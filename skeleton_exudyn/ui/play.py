@@ -179,10 +179,6 @@ class PlayLoop:
                 if hasattr(self.device, "frame_shown"):
                     self.device.frame_shown()
                 parts.update(self._draw_parts)
-                if self.frame_gc is not None and not (ended and not opts.hold_at_end):
-                    t_gc = self.clock()
-                    self.frame_gc.idle(frame_start + 1.0 / opts.fps - t_gc)
-                    parts["gc"] = self.clock() - t_gc
                 ft = self.frame_times
                 ft.frame.append(self.clock() - frame_start)
                 ft.start.append(frame_start - wall_start)
@@ -191,6 +187,10 @@ class PlayLoop:
                 if ended and not opts.hold_at_end:
                     break
                 rest = frame_start + 1.0 / opts.fps - self.clock()
+                if self.frame_gc is not None:
+                    # in the frame's spare time, after its picture is shown
+                    self.frame_gc.idle(rest)
+                    rest = frame_start + 1.0 / opts.fps - self.clock()
                 if rest > 0:
                     self.sleep(rest)
         except KeyboardInterrupt as e:
