@@ -13,11 +13,25 @@ from scipy.special import gammaln, xlog1py, xlogy
 def bernstein_matrix(n: int, u: np.ndarray) -> np.ndarray:
     """Bernstein basis of degree n at parameters u: (len(u), n + 1), rows sum to 1."""
     u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)[:, None]
-    i = np.arange(n + 1, dtype=float)[None, :]
     if n == 0:
         return np.ones((u.shape[0], 1))
+    return _bernstein(n, np.arange(n + 1, dtype=float)[None, :], u)
+
+
+def _bernstein(n: int, i: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """B_{i,n}(u) for indices i (1, m) and parameters u (N, 1) in [0, 1]: (N, m).
+
+    ``exp(log C(n, i) + i log u + (n - i) log(1 - u))`` with the logarithms of u taken once
+    per parameter: ``xlogy(i, u)`` is ``i * log(u)`` (0 for i = 0), and ``xlog1py(n - i, -u)``
+    is ``(n - i) * log1p(-u)``, the same products.
+    """
     logc = gammaln(n + 1) - gammaln(i + 1) - gammaln(n - i + 1)
-    return np.exp(logc + xlogy(i, u) + xlog1py(n - i, -u))
+    with np.errstate(invalid="ignore"):  # 0 * -inf at u = 0 or 1: set to 0 below
+        a = i * xlogy(1.0, u)
+        b = (n - i) * xlog1py(1.0, -u)
+    a[:, i[0] == 0.0] = 0.0
+    b[:, i[0] == n] = 0.0
+    return np.exp(logc + a + b)
 
 
 def bezier(ctrl: np.ndarray, u: np.ndarray, deriv: int = 0) -> np.ndarray:
@@ -58,9 +72,7 @@ def _banded_product(n: int, u: np.ndarray, flat: np.ndarray, block: int = 256) -
         sig = np.sqrt(n * ub * (1 - ub))
         lo = int(max(np.floor(np.min(n * ub - 12 * sig)) - 40, 0))
         hi = int(min(np.ceil(np.max(n * ub + 12 * sig)) + 40, n))
-        i = np.arange(lo, hi + 1, dtype=float)[None, :]
-        logc = gammaln(n + 1) - gammaln(i + 1) - gammaln(n - i + 1)
-        b = np.exp(logc + xlogy(i, ub[:, None]) + xlog1py(n - i, -ub[:, None]))
+        b = _bernstein(n, np.arange(lo, hi + 1, dtype=float)[None, :], ub[:, None])
         out[idx] = b @ flat[lo : hi + 1]
     return out
 

@@ -26,6 +26,7 @@ wall height.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -294,11 +295,23 @@ def equilibrium_u_many(
     equilibrium roll atan(v^2 |kappa| / (g cos slope)); clamped to the wall top when the
     wall is not that steep; 0 on straights.
     """
+    return equilibrium_u_speeds(sections, u, curvature, slope, [speed])[0]
+
+
+def equilibrium_u_speeds(
+    sections: np.ndarray,
+    u: np.ndarray,
+    curvature: np.ndarray,
+    slope: np.ndarray,
+    speeds: Sequence[float] | np.ndarray,
+) -> np.ndarray:
+    """:func:`equilibrium_u_many` for each of V speeds (m/s): (V, K), m. The walls'
+    inclinations are computed once for all speeds."""
     sec = np.asarray(sections, dtype=float)
     u = np.asarray(u, dtype=float)
     kappa = np.asarray(curvature, dtype=float)
-    psi = np.arctan(speed * speed * np.abs(kappa) / (G * np.cos(slope)))
-    out = np.zeros(len(sec))
+    out = np.zeros((len(speeds), len(sec)))
+    psis = [np.arctan(v * v * np.abs(kappa) / (G * np.cos(slope))) for v in speeds]
     for side, mask in (("right", kappa > 0), ("left", kappa < 0)):
         if not np.any(mask):
             continue
@@ -307,19 +320,21 @@ def equilibrium_u_many(
         ang = np.arctan2(d[..., 1], (1.0 if side == "left" else -1.0) * d[..., 0])
         uh = u[mask][:, idx]
         um = 0.5 * (uh[:, 1:] + uh[:, :-1])
-        p = psi[mask][:, None]
-        above = ang >= p
-        k = np.where(above.any(axis=1), above.argmax(axis=1), -1)
-        rows = np.arange(len(k))
-        kk = np.clip(k, 1, ang.shape[1] - 1)
-        f = np.clip(
-            (p[:, 0] - ang[rows, kk - 1]) / np.maximum(ang[rows, kk] - ang[rows, kk - 1], 1e-12),
-            0.0,
-            1.0,
-        )
-        val = um[rows, kk - 1] + f * (um[rows, kk] - um[rows, kk - 1])
-        val = np.where(k == 0, um[:, 0], val)
-        out[mask] = np.where(k < 0, uh[:, -1], val)  # -1: clamped to the wall top
+        rows = np.arange(len(ang))
+        for j, psi in enumerate(psis):
+            p = psi[mask][:, None]
+            above = ang >= p
+            k = np.where(above.any(axis=1), above.argmax(axis=1), -1)
+            kk = np.clip(k, 1, ang.shape[1] - 1)
+            f = np.clip(
+                (p[:, 0] - ang[rows, kk - 1])
+                / np.maximum(ang[rows, kk] - ang[rows, kk - 1], 1e-12),
+                0.0,
+                1.0,
+            )
+            val = um[rows, kk - 1] + f * (um[rows, kk] - um[rows, kk - 1])
+            val = np.where(k == 0, um[:, 0], val)
+            out[j, mask] = np.where(k < 0, uh[:, -1], val)  # -1: clamped to the wall top
     return out
 
 

@@ -66,47 +66,62 @@ _C_LEFT, _C_CENTRAL, _C_RIGHT = 1.0 / 6.0, 2.0 / 3.0, 1.0 / 6.0
 _EPS_BETA = 1e-6  # 1/m^2: below this squared second difference a stencil counts as straight
 
 
+@njit(cache=True, fastmath=False)
+def _straddle_nb(geom, x, out, col_outer):
+    """Smoothness indicator of every three-point window of geom (n, m, >= 3) (its x, y, z
+    points) at knots x (n,) into out (n - 2, m): how far the window's second divided
+    difference is from the closer of its neighbours' (squared; large only for a window
+    straddling a curvature jump). Each window's second difference is computed once, not
+    once per node whose stencil it is. ``col_outer`` picks the loop order that walks memory
+    contiguously."""
+    n, m = geom.shape[0], geom.shape[1]
+    nw = n - 2  # windows; window w0 holds nodes w0, w0 + 1, w0 + 2
+    d2 = np.empty((max(nw, 0), m, 3))
+    for q in range(max(nw, 0) * m):
+        if col_outer:
+            col, w0 = divmod(q, nw)
+        else:
+            w0, col = divmod(q, m)
+        h0 = x[w0 + 1] - x[w0]
+        h1 = x[w0 + 2] - x[w0 + 1]
+        for c in range(3):
+            d2[w0, col, c] = (
+                (geom[w0 + 2, col, c] - geom[w0 + 1, col, c]) / h1
+                - (geom[w0 + 1, col, c] - geom[w0, col, c]) / h0
+            ) / (h0 + h1)
+    last = nw - 1
+    for q in range(max(nw, 0) * m):
+        if col_outer:
+            col, w0 = divmod(q, nw)
+        else:
+            w0, col = divmod(q, m)
+        if last == 0:
+            out[w0, col] = 0.0
+        elif w0 == 0:
+            out[w0, col] = _gap(d2, 0, 1, col)
+        elif w0 == last:
+            out[w0, col] = _gap(d2, w0, w0 - 1, col)
+        else:
+            out[w0, col] = min(_gap(d2, w0, w0 - 1, col), _gap(d2, w0, w0 + 1, col))
+
+
 @njit(cache=True, fastmath=False, inline="always")
-def _d2_gap(geom, x, m, m2, col):
-    """Squared difference of the second divided differences of the points (geom[..., :3])
-    on the three-point windows starting at m and m2."""
+def _gap(d2, a, b, col):
+    """Squared difference of the second differences d2 (windows, m, 3) of windows a and b."""
     acc = 0.0
     for c in range(3):
-        g = 0.0
-        for q in range(2):
-            mm = m if q == 0 else m2
-            h0 = x[mm + 1] - x[mm]
-            h1 = x[mm + 2] - x[mm + 1]
-            d2 = (
-                (geom[mm + 2, col, c] - geom[mm + 1, col, c]) / h1
-                - (geom[mm + 1, col, c] - geom[mm, col, c]) / h0
-            ) / (h0 + h1)
-            g += d2 if q == 0 else -d2
+        g = d2[a, col, c] - d2[b, col, c]
         acc += g * g
     return acc
 
 
-@njit(cache=True, fastmath=False, inline="always")
-def _straddle(geom, x, m, col):
-    """Smoothness indicator of the window starting at m: how far its second difference is from
-    the closer of its neighbours' (large only for a window straddling a curvature jump)."""
-    last = x.shape[0] - 3  # last window start
-    if last == 0:
-        return 0.0
-    if m == 0:
-        return _d2_gap(geom, x, 0, 1, col)
-    if m == last:
-        return _d2_gap(geom, x, m, m - 1, col)
-    return min(_d2_gap(geom, x, m, m - 1, col), _d2_gap(geom, x, m, m + 1, col))
-
-
 @njit(cache=True, fastmath=False)
-def _node_derivatives_nb(f, x, geom, out, col_outer):
+def _node_derivatives_nb(f, x, beta, out, col_outer):
     """Node derivatives of f (n, m, C) along axis 0 at knots x (n,) into out (n, m, C).
 
     Each node blends the derivatives of the parabolas through its left, central and right
     three-point stencils (where they exist) with WENO-like weights c / (eps + beta)^2, beta
-    the ``_straddle`` indicator of geom (n, m, >= 3) (the x, y, z points) on that stencil.
+    (n - 2, m) the ``_straddle_nb`` indicator of the stencil's window in the x, y, z points.
     Smooth data get the ideal fourth-order blend; next to a curvature jump (floor -> fillet)
     the stencils that do not straddle the jump win, so the cubic does not bulge.
     Exact for quadratics on any knots (every stencil is). ``col_outer`` picks the loop order
@@ -127,9 +142,9 @@ def _node_derivatives_nb(f, x, geom, out, col_outer):
                 continue
             h0 = x[w0 + 1] - x[w0]
             h1 = x[w0 + 2] - x[w0 + 1]
-            beta = _straddle(geom, x, w0, col)
+            b = beta[w0, col]
             ideal = _C_LEFT if r == 0 else (_C_CENTRAL if r == 1 else _C_RIGHT)
-            alpha = ideal / ((_EPS_BETA + beta) * (_EPS_BETA + beta))
+            alpha = ideal / ((_EPS_BETA + b) * (_EPS_BETA + b))
             # parabola slope at node j: f[x0,x1] + f[x0,x1,x2] (2 x_j - x0 - x1)
             lever = 2.0 * x[j] - x[w0] - x[w0 + 1]
             for c in range(nc):
@@ -141,15 +156,22 @@ def _node_derivatives_nb(f, x, geom, out, col_outer):
             out[j, col, c] /= wsum
 
 
-def _derivative(f: np.ndarray, x: np.ndarray, geom: np.ndarray, axis: int, out: np.ndarray) -> None:
+def _straddle(geom: np.ndarray, x: np.ndarray, axis: int) -> np.ndarray:
+    """Window indicators of geom's points (K, I, >= 3) along axis 0 (s) or 1 (w):
+    (K - 2, I) or (I - 2, K), the ``beta`` of :func:`_derivative`."""
+    g = geom if axis == 0 else geom.transpose(1, 0, 2)
+    out = np.empty((max(g.shape[0] - 2, 0), g.shape[1]))
+    _straddle_nb(g, x, out, axis == 1)
+    return out
+
+
+def _derivative(f: np.ndarray, x: np.ndarray, beta: np.ndarray, axis: int, out: np.ndarray) -> None:
     """Node derivatives of f (K, I, C) along axis 0 (s) or 1 (w) into out (K, I, C); the
-    stencil weights come from geom's points."""
+    stencil weights come from ``beta = _straddle(points, x, axis)``."""
     if axis == 0:
-        _node_derivatives_nb(f, x, geom, out, False)
+        _node_derivatives_nb(f, x, beta, out, False)
     else:
-        _node_derivatives_nb(
-            f.transpose(1, 0, 2), x, geom.transpose(1, 0, 2), out.transpose(1, 0, 2), True
-        )
+        _node_derivatives_nb(f.transpose(1, 0, 2), x, beta, out.transpose(1, 0, 2), True)
 
 
 def _bins(knots: np.ndarray) -> np.ndarray:
@@ -619,6 +641,34 @@ def _as_points(points: np.ndarray) -> np.ndarray:
     return xs
 
 
+_SCAN_POINTS = 8  # Surface.seed: at most this many points by a scan of the nodes
+_TIE = 1e-9  # relative gap of squared distances below which two nodes count as tied
+
+
+@njit(cache=True, fastmath=False)
+def _nearest_nodes_nb(nodes, xs, idx, clear):
+    """Index of the nearest of nodes (N, 3) to each point xs (n, 3) into idx (n,); clear[p]
+    False when the second-nearest node's squared distance is within ``_TIE`` of it (a near
+    tie, which another search could resolve the other way)."""
+    for p in range(xs.shape[0]):
+        best = np.inf
+        second = np.inf
+        bi = 0
+        for q in range(nodes.shape[0]):
+            d0 = nodes[q, 0] - xs[p, 0]
+            d1 = nodes[q, 1] - xs[p, 1]
+            d2 = nodes[q, 2] - xs[p, 2]
+            d = d0 * d0 + d1 * d1 + d2 * d2
+            if d < best:
+                second = best
+                best = d
+                bi = q
+            elif d < second:
+                second = d
+        idx[p] = bi
+        clear[p] = second > best * (1.0 + _TIE)
+
+
 def derivatives_key() -> str:
     """Key of the code that makes the node derivatives (this module's text): a cached
     derivative table made by other code is not used."""
@@ -658,9 +708,10 @@ class Surface:
         else:
             D = np.empty((k, n, 4, 4), dtype=np.float64)
             D[:, :, 0] = f
-            _derivative(f, sk, f, 0, D[:, :, 1])
-            _derivative(f, wk, f, 1, D[:, :, 2])
-            _derivative(D[:, :, 2], sk, f, 0, D[:, :, 3])
+            beta_s = _straddle(f, sk, 0)  # the x, y, z points' windows: shared by P_s, P_sw
+            _derivative(f, sk, beta_s, 0, D[:, :, 1])
+            _derivative(f, wk, _straddle(f, wk, 1), 1, D[:, :, 2])
+            _derivative(D[:, :, 2], sk, beta_s, 0, D[:, :, 3])
         self.D = D
         self.s_min, self.s_max = float(sk[0]), float(sk[-1])
         self.w_min, self.w_max = float(wk[0]), float(wk[-1])
@@ -676,9 +727,22 @@ class Surface:
         return cKDTree(self.grid.points.reshape(-1, 3), balanced_tree=False, compact_nodes=False)
 
     def seed(self, points: np.ndarray) -> np.ndarray:
-        """Global seed (s, w) (n, 2) for points (n, 3): the nearest grid node (KD-tree)."""
+        """Global seed (s, w) (n, 2) for points (n, 3): the nearest grid node.
+
+        A few points (a sled's start) are looked up by a scan of the nodes (milliseconds; the
+        KD-tree takes ~0.1 s to build); a point whose nearest and second-nearest node are
+        within rounding of each other, and every point of a larger batch, by the KD-tree.
+        """
         xs = _as_points(points)
-        _, idx = self._node_tree.query(xs)
+        nodes = self.grid.points.reshape(-1, 3)
+        if len(xs) <= _SCAN_POINTS:
+            idx = np.empty(len(xs), dtype=np.int64)
+            clear = np.empty(len(xs), dtype=np.bool_)
+            _nearest_nodes_nb(nodes, xs, idx, clear)
+            if not np.all(clear):
+                idx[~clear] = self._node_tree.query(xs[~clear])[1]
+        else:
+            _, idx = self._node_tree.query(xs)
         kk, ii = np.divmod(idx, len(self.grid.w))
         return np.column_stack([self.grid.s[kk], self.grid.w[ii]])
 

@@ -23,7 +23,7 @@ from .centerline import CenterLine, CurveInfo, curve_roll_rate, max_roll_rate
 from .errors import TrackSpecError
 from .grid import SectionGrid
 from .layout import load_checked_spec
-from .sections import N_POINTS, equilibrium_point, equilibrium_u_many
+from .sections import N_POINTS, equilibrium_point, equilibrium_u_speeds
 from .spec import TrackSpec
 
 BUILDER_VERSION = f"{__version__}+geom10"  # bump whenever the built geometry changes
@@ -211,11 +211,8 @@ class Track:
             if table is None:
                 kappa = self.centerline.curvature(self.grid.s)
                 slope = self.centerline.slope(self.grid.s)
-                table = np.stack(
-                    [
-                        equilibrium_u_many(self.yz, self.grid.u, kappa, slope, float(v))
-                        for v in speeds
-                    ]
+                table = equilibrium_u_speeds(
+                    self.yz, self.grid.u, kappa, slope, [float(v) for v in speeds]
                 )
                 if self.cache_path is not None:
                     store_derived(self.cache_path, name, key, table)
