@@ -28,12 +28,12 @@ def fuse(
 ) -> dict[str, np.ndarray]:
     """Fuse the descents' estimates on a common station grid (:mod:`.descents`, step 5):
     station, line xyz (mean), its plan and elevation sigma, speed, height on the wall and
-    lateral offset (means and sigmas), and each descent's aligned line (k, n, 3)."""
+    lateral offset (means and sigmas), the gyro's curvature (mean, 1/m), and each descent's aligned line (k, n, 3)."""
     lo = max(math.ceil(float(e["s"][0])) for e in ests)
     hi = min(math.floor(float(e["s"][-1])) for e in ests)
     grid = np.arange(lo, hi + 1e-9, GRID_STEP)
     s_first, s_last = marks[0][1], marks[-1][1]
-    lines, speeds, walls, lats = [], [], [], []
+    lines, speeds, walls, lats, kappas = [], [], [], [], []
     for e in ests:
         s = np.maximum.accumulate(e["s"])
         keep = np.concatenate([[True], np.diff(s) > 1e-6])
@@ -42,6 +42,7 @@ def fuse(
         speeds.append(np.interp(grid, s, e["v"][keep]))
         walls.append(np.interp(grid, s, e["wall"][keep]))
         lats.append(np.interp(grid, s, e["u"][keep]))
+        kappas.append(np.interp(grid, s, e["kappa"][keep]))
     ref = lines[0]
     for i, ln in enumerate(lines):
         r, sh = rigid_plan_fit(ln[:, :2], ref[:, :2])
@@ -71,5 +72,6 @@ def fuse(
         "wall_max": wl.max(axis=0),
         "wall_sigma": wl.std(axis=0, ddof=1 if k > 1 else 0) / sq,
         "lateral": lt.mean(axis=0),
+        "kappa": np.mean(kappas, axis=0),
         "lines": stack,
     }

@@ -92,6 +92,7 @@ from .descentsmooth import IMU_HEIGHT, smooth_descent
 
 EXTEND = 5.0  # m of straight continued beyond the data at either end
 SMOOTH = 2.0  # m, Gaussian smoothing of the fused line before the fit
+KAPPA_SMOOTH = 1.5  # m, Gaussian smoothing of the gyro's curvature for the segmentation
 FIT_STEP = 2.0  # m between the points the line is fitted to
 FIT_NOISE = 0.2  # m, scale of the fit's soft-L1 loss (the fused line's error scale)
 MERGE_GAP = 15.0  # m: curving runs of one sign closer than this are one curve (a clothoid)
@@ -195,7 +196,12 @@ def fit_descents(
     # every FIT_STEP m (the fit's cost grows with the points; 2 m as a survey's)
     take = max(int(round(FIT_STEP / GRID_STEP)), 1)
     g, p = np.append(g[:-1:take], g[-1]), np.vstack([p[:-1:take], p[-1:]])
-    plan = fit_plan(g, p[:, :2], noise=FIT_NOISE, merge_gap=MERGE_GAP)
+    # the curves are found on the gyro's curvature (the line's own would show the offset's
+    # error as short extra curves), then fitted to the line's points
+    kappa = gaussian_filter1d(fused["kappa"], KAPPA_SMOOTH / GRID_STEP, mode="nearest")
+    plan = fit_plan(
+        g, p[:, :2], noise=FIT_NOISE, merge_gap=MERGE_GAP, kappa=(fused["station"], kappa)
+    )
     s0, s1 = plan.station0, plan.station0 + plan.length
     knots, zt, rz = fit_elevation(plan.stations, p[:, 2], s0, s1, robust=False)
     curves = curve_parts(plan, fused)

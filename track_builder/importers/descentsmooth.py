@@ -12,17 +12,25 @@ from .descentcsv import Descent, G
 
 FLOOR_TILT = math.radians(10.0)  # below it the offset fades to 0 (the floor)
 IMU_HEIGHT = 0.125  # m: the thesis sled's reference point above the runners (params.c)
-# smoother noise: white along-track acceleration (the model's error: side slip, vibration,
-# the sled's pitching over bumps), (m/s^2)/sqrt(Hz); station noise of the offset model,
-# m/sqrt(s); random walk of the acceleration error, (m/s^2)/sqrt(s); timing point and speed
-# trap errors (1 ms at 30 m/s plus the station, m; m/s)
-Q_ACCEL = 0.05
+# smoother noise: the velocity's process noise (the accelerometer's white noise and the
+# model's small errors, (m/s^2)/sqrt(Hz)); station noise of the offset model, m/sqrt(s);
+# timing point and speed trap errors (1 ms at 30 m/s plus the station, m; m/s)
+Q_VELOCITY = 0.02
 Q_STATION = 0.02
-Q_BIAS = 0.002
 SIGMA_TIMING = 0.05
 SIGMA_TRAP = 0.05
 SIGMA_REST = 0.01  # m/s^2: the offset-tilt relation at rest (the rest's mean, model error)
 TILT_PRIOR = 0.03  # rad: the start tilt error (an accelerometer offset of up to ~3 %g)
+OFFSET_PRIOR = 0.3  # m/s^2: accelerometer offset per axis (a MEMS part's zero-g offset, ~30 mg)
+# the runners hold the sled's velocity to its x'-y' plane (it does not move along its z'
+# axis, within SLIP_NORMAL m/s) and close to its x' axis (sideways within SLIP_LATERAL m/s:
+# slip angles of 1-2 degrees at 25 m/s), bounds applied every SLIP_EVERY s
+SLIP_NORMAL = 0.1
+SLIP_LATERAL = 0.5
+SLIP_EVERY = 0.1
+# state: station, velocity (world x, y, z), tilt error (world x, y), the accelerometer's
+# offset (sled x', y', z'), 1 (carries the inputs)
+X_S, X_V, X_DX, X_DY, X_O, X_ONE = 0, 1, 4, 5, 6, 9
 
 
 def _wall_lookup() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -67,6 +75,28 @@ def attitude(d: Descent) -> tuple[Rotation, np.ndarray]:
     return Rotation.from_quat(q), bg
 
 
+def _wall_position(ez: np.ndarray, left: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(lateral offset u m, + left; height on the wall m) of the sled from the tilt of its
+    z' axis across the track (:mod:`.descents`, step 3)."""
+    tilt = np.arctan2(np.einsum("ij,ij->i", ez, left), ez[:, 2])
+    ang, wy, wz = _wall_lookup()
+    a = np.abs(tilt)
+    # on the floor the offset fades to 0 below FLOOR_TILT (the flat floor gives no tilt)
+    fade = np.clip(a / FLOOR_TILT, 0.0, 1.0)
+    return -np.sign(tilt) * np.interp(a, ang, wy) * fade, np.interp(a, ang, wz) * fade
+
+
+def _left(ex: np.ndarray) -> np.ndarray:
+    """The horizontal unit vector left of the x' axis' heading, (n, 3)."""
+    heading = np.arctan2(ex[:, 1], ex[:, 0])
+    return np.column_stack([-np.sin(heading), np.cos(heading), np.zeros(len(ex))])
+
+
+def _cross_matrix(a: np.ndarray) -> np.ndarray:
+    """[a x] of a 3-vector: [a x] b = a x b."""
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
 def smooth_descent(d: Descent, *, imu_height: float = IMU_HEIGHT) -> dict[str, np.ndarray]:
     """Estimate one descent from time 0 on: time, station s and its sigma, speed v and its
     sigma, the line point under the sled (n, 3) in the descent's frame, the sled's lateral
@@ -79,82 +109,117 @@ def smooth_descent(d: Descent, *, imu_height: float = IMU_HEIGHT) -> dict[str, n
     f = d.acc[i0:]
     w = d.gyro[i0:] - bg
     m = rot.as_matrix()
-    ex, ez = m[:, :, 0], m[:, :, 2]
-    hfrac = np.hypot(ex[:, 0], ex[:, 1])
-    heading = np.arctan2(ex[:, 1], ex[:, 0])
-    left = np.column_stack([-np.sin(heading), np.cos(heading), np.zeros(len(t))])
-    tilt = np.arctan2(np.einsum("ij,ij->i", ez, left), ez[:, 2])
-    ang, wy, wz = _wall_lookup()
-    a = np.abs(tilt)
-    # on the floor the offset fades to 0 below FLOOR_TILT (the flat floor gives no tilt)
-    fade = np.clip(a / FLOOR_TILT, 0.0, 1.0)
-    u = -np.sign(tilt) * np.interp(a, ang, wy) * fade
-    hw = np.interp(a, ang, wz) * fade
+    ex, ey, ez = m[:, :, 0], m[:, :, 1], m[:, :, 2]
+    left = _left(ex)
+    hdir = np.column_stack([left[:, 1], -left[:, 0], np.zeros(len(t))])  # heading, horizontal
+    u, _ = _wall_position(ez, left)
     yaw_rate = np.einsum("ijk,ik->ij", m, w)[:, 2]
-    acc_along = f[:, 0] - G * ex[:, 2]
+    fw = np.einsum("ijk,ik->ij", m, f)  # specific force, world frame (estimated attitude)
+    acc = fw + np.array([0.0, 0.0, -G])
     dt = np.diff(t)
 
-    # state: station, speed, along-track acceleration error, the start attitude's tilt
-    # error (world x, y, rad: the accelerometer's offset read as tilt at rest), 1
-    kf = KalmanFilter(dim_x=6, dim_z=1)
+    nx = X_ONE + 1
+    kf = KalmanFilter(dim_x=nx, dim_z=1)
     first = d.marks[0]
     v_prior = (d.marks[1][1] - first[1]) / (d.marks[1][2] - first[2])
-    kf.x = np.array([first[1] - v_prior * first[2], v_prior, 0.0, 0.0, 0.0, 1.0])
-    kf.P = np.diag([100.0**2, 15.0**2, 0.5**2, TILT_PRIOR**2, TILT_PRIOR**2, 0.0])
+    kf.x = np.zeros(nx)
+    kf.x[X_S] = first[1] - v_prior * first[2]
+    kf.x[X_V : X_V + 3] = v_prior * ex[0]
+    kf.x[X_ONE] = 1.0
+    kf.P = np.zeros((nx, nx))
+    kf.P[X_S, X_S] = 100.0**2
+    kf.P[X_V : X_V + 3, X_V : X_V + 3] = 15.0**2 * np.outer(ex[0], ex[0]) + SLIP_LATERAL**2 * (
+        np.eye(3) - np.outer(ex[0], ex[0])
+    )
+    kf.P[X_DX, X_DX] = kf.P[X_DY, X_DY] = TILT_PRIOR**2
+    kf.P[X_O : X_O + 3, X_O : X_O + 3] = OFFSET_PRIOR**2 * np.eye(3)
     n = len(t)
-    xs, ps = np.zeros((n, 6)), np.zeros((n, 6, 6))
-    fs, qs = np.zeros((n, 6, 6)), np.zeros((n, 6, 6))
-    fs[0] = np.eye(6)
-    # at rest the tilt error is the offset over g, which is the acceleration error then
-    h0 = np.array([[0.0, 0.0, 1.0, -G * ex[0, 1], G * ex[0, 0], 0.0]])
-    meas: dict[int, list[tuple[np.ndarray, float, float]]] = {0: [(h0, 0.0, SIGMA_REST)]}
+    xs, ps = np.zeros((n, nx)), np.zeros((n, nx, nx))
+    fs, qs = np.zeros((n, nx, nx)), np.zeros((n, nx, nx))
+    fs[0] = np.eye(nx)
+    fixed: dict[int, list[tuple[np.ndarray, float, float]]] = {}
+    # at rest the start attitude was levelled on the measured specific force: the tilt error
+    # d and the offset's horizontal part cancel there, G d_y + (R o)_x = 0, -G d_x + (R o)_y = 0
+    for row, dcol, sign in ((0, X_DY, 1.0), (1, X_DX, -1.0)):
+        h0 = np.zeros((1, nx))
+        h0[0, dcol] = sign * G
+        h0[0, X_O : X_O + 3] = m[0, row, :]
+        fixed.setdefault(0, []).append((h0, 0.0, SIGMA_REST))
     for _, st, tm in d.marks:
         k = min(int(np.searchsorted(t, tm, side="right")) - 1, n - 1)
-        hk = np.array([[1.0, hfrac[k] * (tm - t[k]), 0.0, 0.0, 0.0, 0.0]])
-        meas.setdefault(k, []).append((hk, st, SIGMA_TIMING))
+        hk = np.zeros((1, nx))
+        hk[0, X_S] = 1.0
+        hk[0, X_V : X_V + 3] = (tm - t[k]) * hdir[k]
+        fixed.setdefault(k, []).append((hk, st, SIGMA_TIMING))
+    traps: dict[int, list[float]] = {}
     for _, tm, sp in d.traps:
         k = min(int(np.searchsorted(t, tm, side="right")) - 1, n - 1)
-        hk = np.array([[0.0, 1.0, 0.0, 0.0, 0.0, 0.0]])
-        meas.setdefault(k, []).append((hk, sp, SIGMA_TRAP))
+        traps.setdefault(k, []).append(sp)
+    every = max(int(round(SLIP_EVERY / float(np.median(dt)))), 1)
     for k in range(n):
         if k > 0:
             h = dt[k - 1]
             j = k - 1
-            fk = np.eye(6)
-            fk[0, 1] = h * hfrac[j]
-            fk[0, 5] = h * yaw_rate[j] * u[j]
-            # dv/dt = f_x - g x'.z - b + g (tilt error x x').z
-            fk[1, 2] = -h
-            fk[1, 3] = h * G * ex[j, 1]
-            fk[1, 4] = -h * G * ex[j, 0]
-            fk[1, 5] = h * acc_along[j]
-            qk = np.diag([Q_STATION**2 * h, Q_ACCEL**2 * h, Q_BIAS**2 * h, 0.0, 0.0, 0.0])
+            fk = np.eye(nx)
+            # ds/dt = the velocity along the heading + psi_dot u (the line's station)
+            fk[X_S, X_V : X_V + 3] = h * hdir[j]
+            fk[X_S, X_ONE] = h * yaw_rate[j] * u[j]
+            # dv/dt = R f + g - d x (R f) - R o
+            fk[X_V : X_V + 3, X_ONE] = h * acc[j]
+            fk[X_V : X_V + 3, X_DX : X_DY + 1] = h * _cross_matrix(fw[j])[:, :2]
+            fk[X_V : X_V + 3, X_O : X_O + 3] = -h * m[j]
+            qk = np.zeros((nx, nx))
+            qk[X_S, X_S] = Q_STATION**2 * h
+            qk[X_V : X_V + 3, X_V : X_V + 3] = Q_VELOCITY**2 * h * np.eye(3)
             kf.predict(F=fk, Q=qk)
             fs[k], qs[k] = fk, qk
-        for hm, z, sig in meas.get(k, []):
+        for hm, z, sig in fixed.get(k, []):
             kf.update(np.array([z]), R=np.array([[sig**2]]), H=hm)
+        for sp in traps.get(k, []):
+            # |v| ~ v . x' (linearised about the current velocity's direction)
+            vv = kf.x[X_V : X_V + 3]
+            hk = np.zeros((1, nx))
+            hk[0, X_V : X_V + 3] = vv / max(float(np.linalg.norm(vv)), 1e-6)
+            kf.update(np.array([sp]), R=np.array([[SIGMA_TRAP**2]]), H=hk)
+        if k % every == 0:
+            # the true axes are (I - [d x]) of the estimated: (a - d x a) . v = 0, linearised
+            vv = kf.x[X_V : X_V + 3]
+            for axis, sig in ((ez[k], SLIP_NORMAL), (ey[k], SLIP_LATERAL)):
+                hk = np.zeros((1, nx))
+                hk[0, X_V : X_V + 3] = axis
+                hk[0, X_DX : X_DY + 1] = -np.cross(axis, vv)[:2]
+                kf.update(np.array([0.0]), R=np.array([[sig**2]]), H=hk)
         xs[k], ps[k] = kf.x, kf.P
     xsm, psm, _, _ = kf.rts_smoother(xs, ps, fs, qs, inv=np.linalg.pinv)
-    s, v = xsm[:, 0], np.maximum(xsm[:, 1], 0.0)
-    tilt_err = np.array([xsm[0, 3], xsm[0, 4], 0.0])
+    s = xsm[:, X_S]
+    vel = xsm[:, X_V : X_V + 3]
+    v = np.linalg.norm(vel, axis=1)
+    pv = psm[:, X_V : X_V + 3, X_V : X_V + 3]
+    v_sigma = np.sqrt(np.maximum(np.einsum("ij,ijk,ik->i", vel, pv, vel), 0.0)) / np.maximum(
+        v, 1e-6
+    )
+    tilt_err = np.array([xsm[0, X_DX], xsm[0, X_DY], 0.0])
     ex = ex - np.cross(tilt_err, ex)
     ez = ez - np.cross(tilt_err, ez)
-    # the sled's path: its speed along its x' axis; the line point: less its offset in the
+    left = _left(ex)
+    u, hw = _wall_position(ez, left)
+    # the sled's path: its velocity integrated; the line point: less its offset in the
     # section (lateral u, height on the wall) and its reference point's height above the ice
-    vel = v[:, None] * ex
     p = np.concatenate([np.zeros((1, 3)), np.cumsum(vel[:-1] * dt[:, None], axis=0)])
     line = p - u[:, None] * left - hw[:, None] * np.array([0.0, 0.0, 1.0]) - imu_height * ez
     return {
         "t": t,
         "s": s,
-        "s_sigma": np.sqrt(np.maximum(psm[:, 0, 0], 0.0)),
+        "s_sigma": np.sqrt(np.maximum(psm[:, X_S, X_S], 0.0)),
         "v": v,
-        "v_sigma": np.sqrt(np.maximum(psm[:, 1, 1], 0.0)),
-        "bias": xsm[:, 2],
+        "v_sigma": v_sigma,
+        "accel_offset": xsm[0, X_O : X_O + 3],
         "line": line,
         "u": u,
         "wall": hw,
         "yaw_rate": yaw_rate,
+        # the line's curvature from the gyro: the yaw rate over the station's rate (1/m)
+        "kappa": yaw_rate / np.maximum(np.gradient(s, t), 0.5),
         "gyro_offset": bg,
         "tilt_error": tilt_err[:2],
     }

@@ -126,11 +126,18 @@ def smoothed_curvature(s: np.ndarray, xy: np.ndarray, ds: float = 0.5) -> tuple:
 
 
 def initial_segments(
-    s: np.ndarray, xy: np.ndarray, merge_gap: float = 0.0
+    s: np.ndarray,
+    xy: np.ndarray,
+    merge_gap: float = 0.0,
+    kappa: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[float, list[float], list[PlanCurve]]:
     """Initial heading (rad), straights (m) and curves from the thresholded curvature; runs
-    of one sign less than ``merge_gap`` m apart are one curve."""
+    of one sign less than ``merge_gap`` m apart are one curve. ``kappa`` (stations m,
+    curvature 1/m): a curvature measured apart from the points (a gyro's), segmented instead
+    of the points' own."""
     su, th, k = smoothed_curvature(s, xy)
+    if kappa is not None:
+        k = np.interp(su, *kappa)
     ds = su[1] - su[0]
     sign = np.where(k > CURVE_KAPPA, 1, np.where(k < -CURVE_KAPPA, -1, 0))
     runs = []
@@ -186,16 +193,18 @@ def fit_plan(
     passes: int = 3,
     max_nfev: int = 60,
     merge_gap: float = 0.0,
+    kappa: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> PlanFit:
     """Fit straights, clothoids and arcs to points xy (n, 2), m, at stations s (n,), m.
 
     ``noise`` (m) is the scale of the soft-L1 loss (points farther off count less);
-    ``merge_gap`` (m): curving runs of one sign closer than this start as one curve.
+    ``merge_gap`` (m): curving runs of one sign closer than this start as one curve;
+    ``kappa`` (stations, curvature): the start's segmentation from it (:func:`initial_segments`).
     """
     s = np.asarray(s, dtype=float)
     xy = np.asarray(xy, dtype=float)
     station0 = float(s[0])
-    heading0, straights, curves = initial_segments(s, xy, merge_gap)
+    heading0, straights, curves = initial_segments(s, xy, merge_gap, kappa)
     n = len(curves)
     # initial origin: the first point, shifted back so the model starts at station0
     p0 = _pack((xy[0, 0], xy[0, 1]), heading0, straights, curves)
