@@ -1,7 +1,7 @@
 """Steps per second of the environment, alone and as ``gymnasium.vector.AsyncVectorEnv``.
 
     python -m skeleton_exudyn.envs.bench [--scene NAME] [--steps N] [--rounds R] [--procs 1 2]
-        [--control-period S] [--duration S] [--json]
+        [--control-period S] [--duration S] [--context fork|spawn|forkserver] [--json]
 
 All environments are made first (one alone, one AsyncVectorEnv with shared-memory
 observations per ``--procs`` entry), reset with seeds and warmed up (compiled kernels, process
@@ -18,6 +18,11 @@ depend on it. ``cpu_ms_per_step`` is the CPU time of all the processes involved 
 the vector env's workers, from ``/proc`` on Linux; None elsewhere) per environment step: on a
 loaded machine the wall-clock ratio measures how long the scheduler keeps a worker waiting
 after each hand-over, and the CPU time shows what a step costs on its own.
+``cpu_ms_per_step_main`` is this (the main) process's part of it (for a vector env: sending
+the actions, receiving and merging the results; the rest is the workers'), and ``cpu_bound_N``
+= N x the single env's CPU per step over the N-process vector env's: the ratio the CPU cost
+allows when N cores are free for the bench (the hand-over's CPU counted, its latency not).
+``--context`` picks the workers' start method (fork, spawn, forkserver; default Python's).
 """
 
 from __future__ import annotations
@@ -45,17 +50,19 @@ def make_env(scene: str, control_period: float | None, duration: float | None):
     return gym.make(ENV_ID, scene=scene, control_period=control_period, duration=duration)
 
 
-def cpu_seconds(pids: list[int]) -> float | None:
-    """CPU time (user + system, s) of this process and the processes ``pids`` (Linux)."""
-    total = time.process_time()
+def cpu_seconds(pids: list[int]) -> tuple[float, float | None]:
+    """CPU time (user + system, s) of this process, and of it with the processes ``pids``
+    (Linux; None where ``/proc`` cannot be read)."""
+    own = time.process_time()
+    total = own
     tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
     for pid in pids:
         try:
             fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
         except OSError:
-            return None
+            return own, None
         total += (int(fields[11]) + int(fields[12])) / tick  # utime, stime
-    return total
+    return own, total
 
 
 class Single:
@@ -86,11 +93,11 @@ class Single:
 class Vector:
     """``n`` environments in AsyncVectorEnv worker processes (shared-memory observations)."""
 
-    def __init__(self, make, n: int) -> None:
+    def __init__(self, make, n: int, context: str | None = None) -> None:
         from gymnasium.vector import AsyncVectorEnv
 
         self.n = n
-        self.env = AsyncVectorEnv([make] * n, shared_memory=True)
+        self.env = AsyncVectorEnv([make] * n, shared_memory=True, context=context)
         self.pids = [p.pid for p in self.env.processes]
         self.env.reset(seed=list(range(n)))
         self.action = np.zeros((n, 2), dtype=np.float32)
@@ -115,29 +122,34 @@ def measure(
     control_period: float | None = CONTROL_PERIOD,
     duration: float | None = 5.0,
     warm: int = 25,
+    context: str | None = None,
 ) -> dict[str, Any]:
-    """Median steps/s (and vector/single ratios) over ``rounds`` interleaved rounds."""
+    """Median steps/s (and vector/single ratios) over ``rounds`` interleaved rounds;
+    ``context``: the vector env workers' start method (None: Python's default)."""
     make = partial(make_env, scene, control_period, duration)
-    out: dict[str, Any] = {"scene": scene, "cores": os.cpu_count()}
+    out: dict[str, Any] = {"scene": scene, "cores": os.cpu_count(), "context": context}
     out["uptime_before"] = [round(x, 2) for x in os.getloadavg()]
     runners: dict[str, Single | Vector] = {"single": Single(make)}
     repeat = runners["single"].env.unwrapped.repeat
     for n in procs:
-        runners[f"vector_{n}"] = Vector(make, n)
+        runners[f"vector_{n}"] = Vector(make, n, context)
     try:
         for r in runners.values():
             r.run(warm)
         rates: dict[str, list[float]] = {k: [] for k in runners}
         cpu: dict[str, float | None] = dict.fromkeys(runners, 0.0)
+        main = dict.fromkeys(runners, 0.0)
         for _ in range(rounds):
             for k, r in runners.items():
-                c0 = cpu_seconds(r.pids)
+                m0, c0 = cpu_seconds(r.pids)
                 rates[k].append(r.run(steps))
-                c1 = cpu_seconds(r.pids)
+                m1, c1 = cpu_seconds(r.pids)
+                per = r.n * steps * rounds  # env steps of all the rounds
+                main[k] += (m1 - m0) / per
                 if cpu[k] is None or c0 is None or c1 is None:
                     cpu[k] = None
                 else:
-                    cpu[k] += (c1 - c0) / (r.n * steps * rounds)
+                    cpu[k] += (c1 - c0) / per
     finally:
         for r in runners.values():
             r.close()
@@ -151,6 +163,10 @@ def measure(
         out[f"ratio_{n}_rounds"] = [round(x, 2) for x in ratios]
     out["physics_steps_per_s"] = {k: round(out[k] * repeat) for k in runners}
     out["cpu_ms_per_step"] = {k: None if v is None else round(1e3 * v, 3) for k, v in cpu.items()}
+    out["cpu_ms_per_step_main"] = {k: round(1e3 * v, 3) for k, v in main.items()}
+    for n in procs:
+        c1, cn = cpu["single"], cpu[f"vector_{n}"]
+        out[f"cpu_bound_{n}"] = round(n * c1 / cn, 3) if c1 and cn else None
     out["uptime_after"] = [round(x, 2) for x in os.getloadavg()]
     return out
 
@@ -169,13 +185,20 @@ def main(argv: list[str] | None = None) -> int:
         help=f"s per step (default {CONTROL_PERIOD}; 0 = one physics step)",
     )
     p.add_argument("--duration", type=float, default=5.0, help="episode time limit, s")
+    p.add_argument(
+        "--context",
+        choices=("fork", "spawn", "forkserver"),
+        help="start method of the vector env's workers (default: Python's)",
+    )
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = p.parse_args(argv)
     if args.steps < 1 or args.rounds < 1 or any(n < 1 for n in args.procs):
         p.error("--steps, --rounds and --procs must be >= 1")
     cp = args.control_period if args.control_period > 0 else None
     try:
-        out = measure(args.scene, args.steps, args.rounds, args.procs, cp, args.duration)
+        out = measure(
+            args.scene, args.steps, args.rounds, args.procs, cp, args.duration, context=args.context
+        )
     except ValueError as e:
         p.error(str(e))
     except KeyboardInterrupt:
