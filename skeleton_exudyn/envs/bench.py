@@ -1,7 +1,8 @@
 """Steps per second of the environment, alone and as ``gymnasium.vector.AsyncVectorEnv``.
 
     python -m skeleton_exudyn.envs.bench [--scene NAME] [--steps N] [--rounds R] [--procs 1 2]
-        [--control-period S] [--duration S] [--context fork|spawn|forkserver] [--json]
+        [--control-period S] [--duration S] [--context fork|spawn|forkserver]
+        [--per-process K] [--json]
 
 All environments are made first (one alone, one AsyncVectorEnv with shared-memory
 observations per ``--procs`` entry), reset with seeds and warmed up (compiled kernels, process
@@ -23,6 +24,9 @@ the actions, receiving and merging the results; the rest is the workers'), and `
 = N x the single env's CPU per step over the N-process vector env's: the ratio the CPU cost
 allows when N cores are free for the bench (the hand-over's CPU counted, its latency not).
 ``--context`` picks the workers' start method (fork, spawn, forkserver; default Python's).
+``--per-process K`` also times :class:`skeleton_exudyn.envs.grouped.GroupedVectorEnv` with K
+environments in each of the ``--procs`` processes (``grouped_PxK``; its steps/s count all
+P x K environments, against the one env alone as the others).
 """
 
 from __future__ import annotations
@@ -114,6 +118,20 @@ class Vector:
         self.env.close()
 
 
+class Grouped(Vector):
+    """``procs`` x ``per`` environments in :class:`~skeleton_exudyn.envs.grouped.GroupedVectorEnv`
+    (``per`` of them stepped in turn in each of ``procs`` worker processes)."""
+
+    def __init__(self, make, procs: int, per: int, context: str | None = None) -> None:
+        from skeleton_exudyn.envs.grouped import GroupedVectorEnv
+
+        self.n = procs * per
+        self.env = GroupedVectorEnv([make] * self.n, procs, context=context)
+        self.pids = [p.pid for p in self.env.processes]
+        self.env.reset(seed=0)
+        self.action = np.zeros((self.n, 2), dtype=np.float32)
+
+
 def measure(
     scene: str,
     steps: int,
@@ -123,9 +141,12 @@ def measure(
     duration: float | None = 5.0,
     warm: int = 25,
     context: str | None = None,
+    per_process: int = 0,
 ) -> dict[str, Any]:
     """Median steps/s (and vector/single ratios) over ``rounds`` interleaved rounds;
-    ``context``: the vector env workers' start method (None: Python's default)."""
+    ``context``: the vector env workers' start method (None: Python's default);
+    ``per_process`` > 0 adds a GroupedVectorEnv of that many envs per process per entry of
+    ``procs`` (keys ``grouped_{procs}x{per_process}``)."""
     make = partial(make_env, scene, control_period, duration)
     out: dict[str, Any] = {"scene": scene, "cores": os.cpu_count(), "context": context}
     out["uptime_before"] = [round(x, 2) for x in os.getloadavg()]
@@ -133,6 +154,8 @@ def measure(
     repeat = runners["single"].env.unwrapped.repeat
     for n in procs:
         runners[f"vector_{n}"] = Vector(make, n, context)
+    for n in procs if per_process > 0 else []:
+        runners[f"grouped_{n}x{per_process}"] = Grouped(make, n, per_process, context)
     try:
         for r in runners.values():
             r.run(warm)
@@ -157,16 +180,22 @@ def measure(
     out.update(physics_steps=repeat, steps=steps, rounds=rounds)
     for k, v in rates.items():
         out[k] = round(statistics.median(v), 1)
-    for n in procs:
-        ratios = [v / s for v, s in zip(rates[f"vector_{n}"], rates["single"], strict=True)]
-        out[f"ratio_{n}"] = round(statistics.median(ratios), 3)
-        out[f"ratio_{n}_rounds"] = [round(x, 2) for x in ratios]
+    for k in rates:
+        if k == "single":
+            continue
+        name = k.removeprefix("vector_")  # ratio_2 for vector_2, ratio_grouped_2x4 ...
+        ratios = [v / s for v, s in zip(rates[k], rates["single"], strict=True)]
+        out[f"ratio_{name}"] = round(statistics.median(ratios), 3)
+        out[f"ratio_{name}_rounds"] = [round(x, 2) for x in ratios]
     out["physics_steps_per_s"] = {k: round(out[k] * repeat) for k in runners}
     out["cpu_ms_per_step"] = {k: None if v is None else round(1e3 * v, 3) for k, v in cpu.items()}
     out["cpu_ms_per_step_main"] = {k: round(1e3 * v, 3) for k, v in main.items()}
-    for n in procs:
-        c1, cn = cpu["single"], cpu[f"vector_{n}"]
-        out[f"cpu_bound_{n}"] = round(n * c1 / cn, 3) if c1 and cn else None
+    for k in rates:
+        if k == "single":
+            continue
+        name, procs_k = k.removeprefix("vector_"), int(k.split("_")[1].split("x")[0])
+        c1, cn = cpu["single"], cpu[k]
+        out[f"cpu_bound_{name}"] = round(procs_k * c1 / cn, 3) if c1 and cn else None
     out["uptime_after"] = [round(x, 2) for x in os.getloadavg()]
     return out
 
@@ -190,14 +219,29 @@ def main(argv: list[str] | None = None) -> int:
         choices=("fork", "spawn", "forkserver"),
         help="start method of the vector env's workers (default: Python's)",
     )
+    p.add_argument(
+        "--per-process",
+        type=int,
+        default=0,
+        help="also time GroupedVectorEnv with this many envs in each of --procs processes",
+    )
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = p.parse_args(argv)
     if args.steps < 1 or args.rounds < 1 or any(n < 1 for n in args.procs):
         p.error("--steps, --rounds and --procs must be >= 1")
+    if args.per_process < 0:
+        p.error("--per-process must be >= 0")
     cp = args.control_period if args.control_period > 0 else None
     try:
         out = measure(
-            args.scene, args.steps, args.rounds, args.procs, cp, args.duration, context=args.context
+            args.scene,
+            args.steps,
+            args.rounds,
+            args.procs,
+            cp,
+            args.duration,
+            context=args.context,
+            per_process=args.per_process,
         )
     except ValueError as e:
         p.error(str(e))
