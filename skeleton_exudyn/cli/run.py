@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from contextlib import nullcontext
 from typing import Any
 
 from skeleton_exudyn.cli.options import add_json_option, json_text, quiet
@@ -108,10 +109,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     # (a default name is a new one, see run_scene)
     if args.out:
         check_output(args.out, force=force)
-    track = load_scene_track(scene, progress=progress)
-    from skeleton_exudyn.run.first_compile import warm_kernels
+    from skeleton_exudyn.run.first_compile import KernelCompile, warm_kernels
 
-    compile_time = warm_kernels(scene, track, progress=not quiet(args))  # 0.0 once cached
+    # a first run compiles on the second core while the track is built (None once cached)
+    with KernelCompile.start(scene, progress=not quiet(args)) or nullcontext() as started:
+        track = load_scene_track(scene, progress=progress)
+        compile_time = warm_kernels(scene, track, progress=not quiet(args), started=started)
     setup = coaching_from_args(args, scene, track, progress)
     outlet = telemetry_from_args(args)
     observer = None
@@ -156,8 +159,8 @@ def print_result(r: dict[str, Any]) -> None:
     print(f"  {r['stop_message']}", file=out)
     if r.get("compile_time"):
         print(
-            f"  kernels compiled first in {r['compile_time']:.1f} s (once after an install; "
-            "not in the realtime factors)",
+            f"  kernels compiled first in {r['compile_time']:.1f} s, alongside the track's "
+            "loading (once after an install; not in the realtime factors)",
             file=out,
         )
     print(

@@ -8,11 +8,24 @@ kernels compiled so far (the cache's index files appearing, polled from a thread
 a few steps of the scene in a throw-away session so that the compilation happens here; the
 timed run that follows finds every kernel compiled. With every kernel cached it does
 nothing and costs nothing.
+
+The machine's second core does half of it (:class:`KernelCompile`, started before the track
+is built): a background process compiles the model's evaluation (``evaluate_nb`` and the
+whole model below it, the centre-of-mass query, the per-step record) while this process
+builds the track, then compiles the kernels that do not need the evaluation (mass matrix,
+inputs, controller) and, once the evaluation's cache entry is there, the entry points that
+link it (the surface query, Exudyn's user functions). Both compile by signature (the
+argument types of :func:`_plan`), into Numba's on-disk cache, where the other finds them;
+the warm-up steps then only load. A kernel the plan misses is compiled by the warm-up as
+before (slower, never wrong).
 """
 
 from __future__ import annotations
 
+import atexit
+import importlib
 import os
+import subprocess
 import sys
 import tempfile
 import threading
@@ -87,40 +100,222 @@ def missing_kernels(
     return out
 
 
-def warm_kernels(scene: Scene, track, *, progress: bool = True) -> float:
+_EP = "skeleton_exudyn.model.entry_points"
+_RB = "skeleton_exudyn.model.rigidbody"
+_AP = "skeleton_exudyn.control.autopilot"
+_CO = "skeleton_exudyn.model.contact"
+_FO = "skeleton_exudyn.model.forces"
+_SF = "track_builder.surface"
+_SA = "skeleton_exudyn.model.surface_access"
+_WAIT = 600.0  # s, at most, for a kernel the other process compiles; then compile it here
+
+
+def _plan(backend: str, contact: str, autopilot: bool) -> tuple[list, list]:
+    """(background part, this process's part) of a first run's compile, in order: entries
+    (module, kernel, argument types, kernels (module, name) whose cache entries the other
+    process makes and this one waits for first).
+
+    The parts are balanced on the model's call tree (each caller re-optimizes the machine
+    code of every callee it links, so a kernel is compiled where its callees are cached):
+    the background compiles the track's surface evaluation (before the track build needs
+    it), the kinematics below the surface query, the evaluation and the per-step record;
+    this process, after the track, the force laws (which need no surface), the kernels
+    called from Python and the entry points that link the evaluation.
+
+    The argument types are those a run passes: ``SledModel.compiled.arguments`` (the
+    surface's five arrays, the packed mesh's two, the work buffer; every array C-contiguous
+    float64 or int64), views of the work buffer, Exudyn's coordinates as tuples of 8
+    floats, Python ints and bools as int64 and bool (``tests/run/test_first_compile.py``
+    checks them against a run's)."""
+    from numba import types as nt
+
+    f1, f2, f3, i1 = nt.float64[::1], nt.float64[:, ::1], nt.float64[:, :, ::1], nt.int64[::1]
+    f8, i8, q8, b = nt.float64, nt.int64, nt.UniTuple(nt.float64, 8), nt.boolean
+    sarr = (f1, f1, i1, i1, nt.float64[:, :, :, ::1])  # Surface.arrays
+    args = (*sarr, f1, i1, f1)  # SledModel.compiled.arguments
+    tup = (nt.Tuple(sarr), nt.Tuple((f2, f2, f2, f2, f1, f1, f2, i1, i1)))  # (surface, mesh)
+    forces = (_FO, "forces_nb"), (_FO, "body_forces_nb")
+    query = ((_SA, "surface_query_nb"),)
+    evaluation = ((_EP, "_evaluate"),)
+    record = (_EP, "cm_query_nb"), (_FO, "energy_nb"), (_FO, "power_channels_nb")
+    # q, qd, prm, M_alpha, M_HS, lam, contact mode, the work buffer's views, want_jac
+    force_args = (f1, f1, f1, f8, f8, f1, i8, *(f2,) * 6, f3, f2, f1, f2, f2, f1, f2, f2, f2, b)
+    background = [
+        (_SF, "evaluate_nb", (tup[0], f1, f1, f2), ()),
+        (_CO, "contact_kinematics_nb", (*tup, i8, f1, f1, f1), ()),
+        (_CO, "body_kinematics_nb", (*tup, i8, f1, f1, f1), ()),
+        (_EP, "evaluate_nb", (*args, f1, f1, i8, b), forces),
+        (_EP, "step_record_nb", (*args, f1, f1), record),
+    ]
+    here = [
+        (_FO, "forces_nb", force_args, ()),
+        (_FO, "body_forces_nb", (f1, f2, f2, f3, f2, f1, f2, f2, b), ()),
+        (_EP, "set_inputs_nb", (f1, f8, f8, f1, b), ()),
+        (_RB, "sled_mass_matrix_nb", (f1, f8, f1, f8, f2), ()),
+        (_RB, "quadratic_velocity_nb", (f1, f1, f1, f1, f2, f2), ()),
+        (_FO, "energy_nb", (f1, f1, f1, f2, i8, f2), ()),
+        (_FO, "power_channels_nb", (f1, f1, f1, f8, f8, i8, f2, f1, f2, f2, f2, f1), ()),
+    ]
+    if autopilot:
+        here += [
+            (_AP, "same_point_nb", (f1, f1), ()),
+            (_AP, "autopilot_command_nb", (f1,) * 6 + (f2, f1, f1, f1, b, f2, f1, f1), ()),
+        ]
+    here += [
+        (_EP, "point_query_nb", (*args[:7], i8, f8, f8, f8, f8, f8, f1), query),
+        (_EP, "cm_query_nb", (*args, f8, f8, f8), query),
+    ]
+    if backend == "exudyn":
+        here += [
+            (_EP, "exudyn_force_nb", (*args, q8, q8), evaluation),
+            (_EP, "exudyn_force_jacobian_nb", (*args, q8, q8, f8, f8), evaluation),
+        ]
+        if contact == "bilateral":
+            here += [
+                (_EP, "exudyn_constraint_nb", (*args, q8, q8, b), evaluation),
+                (_EP, "exudyn_constraint_jacobian_nb", (*args, q8, q8), evaluation),
+            ]
+    return background, here
+
+
+def _kernel(module: str, name: str):
+    return getattr(importlib.import_module(module), name)
+
+
+def _compile_part(part: list, alive) -> None:
+    """Compile each entry of ``part`` (see :func:`_plan`) by its signature, into the cache;
+    an entry first waits for its prerequisites' cache entries while ``alive()`` (the
+    process that makes them runs), at most ``_WAIT`` s."""
+    for module, name, sig, after in part:
+        for prerequisite in after:
+            index, t0 = _index(_kernel(*prerequisite)), time.monotonic()
+            while index is not None and not index.exists() and alive():
+                if time.monotonic() - t0 > _WAIT:
+                    break
+                time.sleep(0.05)
+        _kernel(module, name).compile(sig)
+
+
+class KernelCompile:
+    """The first run's compile, started before the track is built (see the module
+    docstring): ``None`` from :meth:`start` when every kernel a run of the scene calls is
+    cached. A context manager: leaving it stops the background process if it still runs."""
+
+    def __init__(self, scene: Scene, missing: list[Path], progress: bool) -> None:
+        solver = scene.solver
+        self.scene, self.missing, self.progress = scene, missing, progress
+        self.t0 = time.perf_counter()
+        self.background, self.here = _plan(
+            solver.backend, solver.contact, scene.inputs.mode == "autopilot"
+        )
+        root = str(Path(__file__).resolve().parents[2])
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+        cmd = [sys.executable, "-m", "skeleton_exudyn.run.first_compile", solver.backend]
+        cmd += [solver.contact, scene.inputs.mode, str(os.getpid())]
+        self.proc: subprocess.Popen | None = subprocess.Popen(
+            cmd,
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        atexit.register(self.stop)
+
+    @classmethod
+    def start(cls, scene: Scene, *, progress: bool = True) -> KernelCompile | None:
+        """Start compiling if kernels of a run of ``scene`` are missing (``progress``: say
+        so, one line on stderr)."""
+        solver = scene.solver
+        if not missing_kernels(solver.backend, every_step=True, contact=solver.contact):
+            return None
+        missing = missing_kernels(solver.backend)
+        if progress:
+            print(
+                f"skeleton: compiling the physics kernels ({len(missing)} functions, on two "
+                "cores while the track is read or built; the first run after an install "
+                "only, cached afterwards)",
+                file=sys.stderr,
+            )
+        return cls(scene, missing, progress)
+
+    def stop(self) -> None:
+        """Stop the background process (if it still runs) and wait for it."""
+        proc, self.proc = self.proc, None
+        if proc is not None and proc.poll() is None:
+            proc.terminate()
+            proc.wait()
+
+    def __enter__(self) -> KernelCompile:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def finish(self, track) -> float:
+        """This process's part, then the background's end, then the warm-up steps on
+        ``track`` (they compile whatever the plan missed); returns the seconds since the
+        start."""
+        from skeleton_exudyn.run.session import run_scene
+
+        bar, stop = None, threading.Event()
+        missing = self.missing
+        if self.progress:
+            from tqdm import tqdm
+
+            done = sum(1 for p in missing if p.exists())  # alongside the track build
+            bar = tqdm(
+                total=len(missing), initial=done, unit="kernel", desc="compiling", file=sys.stderr
+            )
+
+            def poll() -> None:
+                while not stop.wait(0.25):
+                    bar.n = sum(1 for p in missing if p.exists())
+                    bar.refresh()
+
+            threading.Thread(target=poll, daemon=True).start()
+        try:
+            proc = self.proc
+            _compile_part(self.here, lambda: proc is not None and proc.poll() is None)
+            if self.proc is not None:
+                self.proc.wait()
+            scene = self.scene
+            short = replace(scene, duration=5 * scene.solver.dt, log=None)
+            with tempfile.TemporaryDirectory(prefix="skeleton-compile-") as tmp:
+                run_scene(short, out=Path(tmp) / "warm.npz", track=track, progress=False)
+        finally:
+            stop.set()
+            self.stop()
+            if bar is not None:
+                bar.n = sum(1 for p in missing if p.exists())
+                bar.close()
+        return time.perf_counter() - self.t0
+
+
+def warm_kernels(
+    scene: Scene, track, *, progress: bool = True, started: KernelCompile | None = None
+) -> float:
     """Compile the kernels a run of ``scene`` needs if they are not cached yet; returns the
     seconds it took (0.0 when nothing was missing). ``progress``: the line and the bar on
-    stderr."""
-    if not missing_kernels(scene.solver.backend, every_step=True, contact=scene.solver.contact):
-        return 0.0
-    missing = missing_kernels(scene.solver.backend)
-    from skeleton_exudyn.run.session import run_scene
+    stderr. ``started``: the compile :meth:`KernelCompile.start` began before the track was
+    built (else it starts here)."""
+    if started is None:
+        started = KernelCompile.start(scene, progress=progress)
+        if started is None:
+            return 0.0
+    with started:
+        return started.finish(track)
 
-    t0 = time.perf_counter()
-    bar, stop = None, threading.Event()
-    if progress:
-        from tqdm import tqdm
 
-        print(
-            f"skeleton: compiling the physics kernels ({len(missing)} functions; the first run "
-            "after an install only, cached afterwards)",
-            file=sys.stderr,
-        )
-        bar = tqdm(total=len(missing), unit="kernel", desc="compiling", file=sys.stderr)
+def _background(backend: str, contact: str, mode: str, parent: int) -> None:
+    """The background process: compile the plan's background part; it ends early if the
+    process that started it is gone."""
+    background, _ = _plan(backend, contact, mode == "autopilot")
+    for entry in background:
+        if os.getppid() != parent:
+            return
+        _compile_part([entry], lambda: os.getppid() == parent)
 
-        def poll() -> None:
-            while not stop.wait(0.25):
-                bar.n = sum(1 for p in missing if p.exists())
-                bar.refresh()
 
-        threading.Thread(target=poll, daemon=True).start()
-    try:
-        short = replace(scene, duration=5 * scene.solver.dt, log=None)
-        with tempfile.TemporaryDirectory(prefix="skeleton-compile-") as tmp:
-            run_scene(short, out=Path(tmp) / "warm.npz", track=track, progress=False)
-    finally:
-        stop.set()
-        if bar is not None:
-            bar.n = sum(1 for p in missing if p.exists())
-            bar.close()
-    return time.perf_counter() - t0
+if __name__ == "__main__":
+    _background(sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]))

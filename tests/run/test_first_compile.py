@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from skeleton_exudyn.run.first_compile import missing_kernels, warm_kernels
+from skeleton_exudyn.run.first_compile import _index, missing_kernels, warm_kernels
 from skeleton_exudyn.run.scene import load_scene
 from skeleton_exudyn.run.session import load_scene_track, run_scene
 
@@ -56,3 +56,50 @@ def test_inlined_functions_are_not_waited_for() -> None:
     assert inlined
     waited_for = set(first_compile.missing_kernels("exudyn"))
     assert not any(first_compile._index(f) in waited_for for f in inlined)
+
+
+def _run_signatures(scene, out) -> None:
+    track = load_scene_track(scene, progress=False)
+    run_scene(scene, out=out, track=track, progress=False)
+
+
+def test_the_compile_plan_has_the_signatures_a_run_calls(tmp_path) -> None:
+    """The first run compiles by signature, in two processes: each signature of the plan is
+    one a run calls (a wrong one would compile a kernel no run uses, and the run would
+    compile the right one again, on one core)."""
+    from dataclasses import replace
+
+    from skeleton_exudyn.run.first_compile import _kernel, _plan
+
+    cases = [
+        (load_scene(SCENES / "park_city_autopilot.toml"), True),
+        (load_scene(SCENES / "straight_incline.toml").with_overrides(contact="bilateral"), False),
+        (load_scene(SCENES / "straight_incline.toml").with_overrides(backend="reference"), False),
+    ]
+    for i, (scene, autopilot) in enumerate(cases):
+        scene = replace(scene, duration=5 * scene.solver.dt, log=None)
+        _run_signatures(scene, tmp_path / f"{i}.npz")
+        background, here = _plan(scene.solver.backend, scene.solver.contact, autopilot)
+        assert background and here
+        for module, name, sig, after in background + here:
+            f = _kernel(module, name)
+            # a kernel the run called from Python has its signatures loaded; one only
+            # compiled code calls (linked into its callers) has them in its cache index
+            sigs = f.signatures or [key[0] for key in f._cache._cache_file._load_index()]
+            assert sig in sigs, (scene.solver.backend, name, sig, sigs)
+            for prerequisite in after:  # waited for by its cache entry: it has one
+                assert _index(_kernel(*prerequisite)) is not None
+
+
+def test_stopping_the_compile_leaves_no_process(tmp_path, monkeypatch) -> None:
+    """Leaving the compile early (an error, Ctrl-C during the track build) ends the
+    background process; it compiles into the cache of the environment it was given."""
+    from skeleton_exudyn.run.first_compile import KernelCompile
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba"))
+    scene = load_scene(SCENES / "straight_incline.toml")
+    with KernelCompile(scene, [], progress=False) as started:
+        proc = started.proc
+        assert proc is not None and proc.poll() is None
+    assert proc.poll() is not None  # ended, not left running
+    assert started.proc is None
