@@ -125,35 +125,47 @@ def _node_derivatives_nb(f, x, beta, out, col_outer):
     Smooth data get the ideal fourth-order blend; next to a curvature jump (floor -> fillet)
     the stencils that do not straddle the jump win, so the cubic does not bulge.
     Exact for quadratics on any knots (every stencil is). ``col_outer`` picks the loop order
-    that walks memory contiguously.
+    that walks memory contiguously. Each window's divided differences are computed once (a
+    ring of the last three windows), not once per node whose stencil it is.
     """
     n, m, nc = f.shape[0], f.shape[1], f.shape[2]
-    for q in range(n * m):
-        if col_outer:
-            col, j = divmod(q, n)
-        else:
-            j, col = divmod(q, m)
-        wsum = 0.0
-        for c in range(nc):
-            out[j, col, c] = 0.0
-        for r in range(3):
-            w0 = j - 2 + r  # first node of the stencil: left, central, right
-            if w0 < 0 or w0 + 2 > n - 1:
-                continue
-            h0 = x[w0 + 1] - x[w0]
-            h1 = x[w0 + 2] - x[w0 + 1]
-            b = beta[w0, col]
-            ideal = _C_LEFT if r == 0 else (_C_CENTRAL if r == 1 else _C_RIGHT)
-            alpha = ideal / ((_EPS_BETA + b) * (_EPS_BETA + b))
-            # parabola slope at node j: f[x0,x1] + f[x0,x1,x2] (2 x_j - x0 - x1)
-            lever = 2.0 * x[j] - x[w0] - x[w0 + 1]
+    nw = n - 2  # window w0 holds nodes w0, w0 + 1, w0 + 2
+    ring = 1 if col_outer else m
+    d1 = np.empty((3, ring, nc))  # f[x0, x1] of the window in ring slot w0 % 3
+    d2 = np.empty((3, ring, nc))  # f[x0, x1, x2]
+    acc = np.empty(nc)
+    for a in range(m if col_outer else n):
+        for b in range(n if col_outer else m):
+            if col_outer:
+                col, j, rc = a, b, 0
+            else:
+                col, j, rc = b, a, b
+            if j < nw:  # window j: first needed by node j (its left... right stencil)
+                h0 = x[j + 1] - x[j]
+                h1 = x[j + 2] - x[j + 1]
+                slot = j % 3
+                for c in range(nc):
+                    p = (f[j + 1, col, c] - f[j, col, c]) / h0
+                    d1[slot, rc, c] = p
+                    d2[slot, rc, c] = ((f[j + 2, col, c] - f[j + 1, col, c]) / h1 - p) / (h0 + h1)
+            wsum = 0.0
             for c in range(nc):
-                d1 = (f[w0 + 1, col, c] - f[w0, col, c]) / h0
-                d2 = ((f[w0 + 2, col, c] - f[w0 + 1, col, c]) / h1 - d1) / (h0 + h1)
-                out[j, col, c] += alpha * (d1 + d2 * lever)
-            wsum += alpha
-        for c in range(nc):
-            out[j, col, c] /= wsum
+                acc[c] = 0.0
+            for r in range(3):
+                w0 = j - 2 + r  # first node of the stencil: left, central, right
+                if w0 < 0 or w0 > nw - 1:
+                    continue
+                bb = beta[w0, col]
+                ideal = _C_LEFT if r == 0 else (_C_CENTRAL if r == 1 else _C_RIGHT)
+                alpha = ideal / ((_EPS_BETA + bb) * (_EPS_BETA + bb))
+                # parabola slope at node j: f[x0,x1] + f[x0,x1,x2] (2 x_j - x0 - x1)
+                lever = 2.0 * x[j] - x[w0] - x[w0 + 1]
+                slot = w0 % 3
+                for c in range(nc):
+                    acc[c] += alpha * (d1[slot, rc, c] + d2[slot, rc, c] * lever)
+                wsum += alpha
+            for c in range(nc):
+                out[j, col, c] = acc[c] / wsum
 
 
 def _straddle(geom: np.ndarray, x: np.ndarray, axis: int) -> np.ndarray:
@@ -641,34 +653,6 @@ def _as_points(points: np.ndarray) -> np.ndarray:
     return xs
 
 
-_SCAN_POINTS = 8  # Surface.seed: at most this many points by a scan of the nodes
-_TIE = 1e-9  # relative gap of squared distances below which two nodes count as tied
-
-
-@njit(cache=True, fastmath=False)
-def _nearest_nodes_nb(nodes, xs, idx, clear):
-    """Index of the nearest of nodes (N, 3) to each point xs (n, 3) into idx (n,); clear[p]
-    False when the second-nearest node's squared distance is within ``_TIE`` of it (a near
-    tie, which another search could resolve the other way)."""
-    for p in range(xs.shape[0]):
-        best = np.inf
-        second = np.inf
-        bi = 0
-        for q in range(nodes.shape[0]):
-            d0 = nodes[q, 0] - xs[p, 0]
-            d1 = nodes[q, 1] - xs[p, 1]
-            d2 = nodes[q, 2] - xs[p, 2]
-            d = d0 * d0 + d1 * d1 + d2 * d2
-            if d < best:
-                second = best
-                best = d
-                bi = q
-            elif d < second:
-                second = d
-        idx[p] = bi
-        clear[p] = second > best * (1.0 + _TIE)
-
-
 def derivatives_key() -> str:
     """Key of the code that makes the node derivatives (this module's text): a cached
     derivative table made by other code is not used."""
@@ -727,22 +711,9 @@ class Surface:
         return cKDTree(self.grid.points.reshape(-1, 3), balanced_tree=False, compact_nodes=False)
 
     def seed(self, points: np.ndarray) -> np.ndarray:
-        """Global seed (s, w) (n, 2) for points (n, 3): the nearest grid node.
-
-        A few points (a sled's start) are looked up by a scan of the nodes (milliseconds; the
-        KD-tree takes ~0.1 s to build); a point whose nearest and second-nearest node are
-        within rounding of each other, and every point of a larger batch, by the KD-tree.
-        """
+        """Global seed (s, w) (n, 2) for points (n, 3): the nearest grid node (KD-tree)."""
         xs = _as_points(points)
-        nodes = self.grid.points.reshape(-1, 3)
-        if len(xs) <= _SCAN_POINTS:
-            idx = np.empty(len(xs), dtype=np.int64)
-            clear = np.empty(len(xs), dtype=np.bool_)
-            _nearest_nodes_nb(nodes, xs, idx, clear)
-            if not np.all(clear):
-                idx[~clear] = self._node_tree.query(xs[~clear])[1]
-        else:
-            _, idx = self._node_tree.query(xs)
+        _, idx = self._node_tree.query(xs)
         kk, ii = np.divmod(idx, len(self.grid.w))
         return np.column_stack([self.grid.s[kk], self.grid.w[ii]])
 

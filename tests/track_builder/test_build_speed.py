@@ -14,8 +14,8 @@ from track_builder.sections import (
     standard_section,
     wall_inclination,
 )
-from track_builder.surface import Surface, _nearest_nodes_nb, _straddle
-from track_builder.synthetic import arc_path, standard_grid, wavy_path
+from track_builder.surface import _straddle
+from track_builder.synthetic import standard_grid, wavy_path
 
 
 def _direct_bernstein(n: int, u: np.ndarray) -> np.ndarray:
@@ -61,32 +61,6 @@ def test_straddle_table_is_the_per_window_indicator() -> None:
     assert np.array_equal(_straddle(f, grid.s, 0), _direct_straddle(f, grid.s))
     ft = f.transpose(1, 0, 2)
     assert np.array_equal(_straddle(f, grid.w, 1), _direct_straddle(ft, grid.w))
-
-
-def test_seed_scan_is_the_kd_tree_answer() -> None:
-    surf = Surface(standard_grid(120, 0.25, arc_path(25.0)))
-    rng = np.random.default_rng(4)
-    nodes = surf.grid.points.reshape(-1, 3)
-    pts = nodes[rng.integers(0, len(nodes), 40)] + rng.normal(0.0, 0.07, (40, 3))
-    tree = surf._node_tree.query(pts)[1]
-    ww = len(surf.grid.w)
-    want = np.column_stack([surf.grid.s[tree // ww], surf.grid.w[tree % ww]])
-    for k in range(0, 40, 5):  # <= 8 points: the scan
-        assert np.array_equal(surf.seed(pts[k : k + 5]), want[k : k + 5])
-    assert np.array_equal(surf.seed(pts), want)  # a batch: the tree
-
-
-def test_seed_near_tie_is_left_to_the_tree() -> None:
-    surf = Surface(standard_grid(20, 0.5))
-    g = surf.grid
-    mid = 0.5 * (g.points[4, 40] + g.points[5, 40])  # halfway between two sections
-    tie = mid + np.array([0.0, 0.0, 0.3])
-    idx, clear = np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.bool_)
-    _nearest_nodes_nb(g.points.reshape(-1, 3), tie[None], idx, clear)
-    assert not clear[0]  # the scan sees the tie and leaves the point to the tree
-    tree = int(surf._node_tree.query(tie[None])[1][0])
-    got = surf.seed(tie[None])[0]
-    assert got.tolist() == [g.s[tree // 80], g.w[tree % 80]]
 
 
 def _equilibrium_direct(sec, u, kappa, slope, v) -> float:
