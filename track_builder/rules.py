@@ -368,12 +368,15 @@ def _point_mass(
         inside = (grid >= a) & (grid <= b)
         kappa[inside] = f[inside] / c.radius
     m, mu, k_d = r["mass"], r["mu"], 0.5 * r["air_density"] * r["cda"]
-    v2 = np.empty_like(grid)
-    v2[0] = r["start_speed"] ** 2
+    # the step loop on Python floats (the same IEEE operations as on array elements, ~3x
+    # faster than indexing numpy arrays element by element)
+    sl, kap = slope.tolist(), kappa.tolist()
+    v = [float(r["start_speed"] ** 2)]
     for i in range(len(grid) - 1):
-        n = math.sqrt((G * math.cos(slope[i])) ** 2 + (v2[i] * kappa[i]) ** 2)
-        acc = G * math.sin(slope[i]) - mu * n - k_d * v2[i] / m
-        v2[i + 1] = max(v2[i] + 2.0 * acc * ds, 1.0)
+        n = math.sqrt((G * math.cos(sl[i])) ** 2 + (v[i] * kap[i]) ** 2)
+        acc = G * math.sin(sl[i]) - mu * n - k_d * v[i] / m
+        v.append(max(v[i] + 2.0 * acc * ds, 1.0))
+    v2 = np.array(v)
     out = []
     for a, b, _c in bounds:
         out.append(float(math.sqrt(np.interp(0.5 * (a + b), grid, v2))))
