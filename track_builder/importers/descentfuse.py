@@ -28,7 +28,8 @@ def fuse(
 ) -> dict[str, np.ndarray]:
     """Fuse the descents' estimates on a common station grid (:mod:`.descents`, step 5):
     station, line xyz (mean), its plan and elevation sigma, speed, height on the wall and
-    lateral offset (means and sigmas), the gyro's curvature (mean, 1/m), and each descent's aligned line (k, n, 3)."""
+    lateral offset (means and sigmas), the gyro's curvature (mean, 1/m), and each descent's
+    aligned line (k, n, 3)."""
     lo = max(math.ceil(float(e["s"][0])) for e in ests)
     hi = min(math.floor(float(e["s"][-1])) for e in ests)
     grid = np.arange(lo, hi + 1e-9, GRID_STEP)

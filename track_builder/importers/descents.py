@@ -93,6 +93,9 @@ from .descentsmooth import IMU_HEIGHT, smooth_descent
 EXTEND = 5.0  # m of straight continued beyond the data at either end
 SMOOTH = 2.0  # m, Gaussian smoothing of the fused line before the fit
 KAPPA_SMOOTH = 1.5  # m, Gaussian smoothing of the gyro's curvature for the segmentation
+# a curve of a track turns at least this much (the sled's swerve between two curves does
+# not: on Park City's curve 1 - 2 S-bend, 5 degrees over 6 m)
+MIN_CURVE_TURN = math.radians(10.0)
 FIT_STEP = 2.0  # m between the points the line is fitted to
 FIT_NOISE = 0.2  # m, scale of the fit's soft-L1 loss (the fused line's error scale)
 MERGE_GAP = 15.0  # m: curving runs of one sign closer than this are one curve (a clothoid)
@@ -112,6 +115,29 @@ def _extend(grid: np.ndarray, xyz: np.ndarray, extra: float) -> tuple[np.ndarray
     g = np.concatenate([grid[0] - a, grid, grid[-1] + b])
     p = np.concatenate([xyz[0] + a[:, None] * d0, xyz, xyz[-1] + b[:, None] * d1])
     return g, p
+
+
+def _without_small_turns(station: np.ndarray, kappa: np.ndarray) -> np.ndarray:
+    """The curvature (1/m) with every curving stretch (runs of one sign above
+    ``CURVE_KAPPA``, those less than ``MERGE_GAP`` apart joined) that turns less than
+    ``MIN_CURVE_TURN`` set to 0 (the sled's own swerves between two curves)."""
+    from .linefit import CURVE_KAPPA
+
+    sign = np.where(kappa > CURVE_KAPPA, 1, np.where(kappa < -CURVE_KAPPA, -1, 0))
+    edges = np.flatnonzero(np.diff(sign) != 0) + 1
+    runs: list[list[int]] = []  # [first, end, sign]
+    for i, j in zip(np.r_[0, edges], np.r_[edges, len(sign)], strict=True):
+        if sign[i] == 0:
+            continue
+        if runs and runs[-1][2] == sign[i] and station[i] - station[runs[-1][1] - 1] < MERGE_GAP:
+            runs[-1][1] = j
+        else:
+            runs.append([i, j, int(sign[i])])
+    out = kappa.copy()
+    for i, j, _ in runs:
+        if abs(np.trapezoid(kappa[i:j], station[i:j])) < MIN_CURVE_TURN:
+            out[i:j] = 0.0
+    return out
 
 
 def curve_parts(plan, fused: dict[str, np.ndarray]) -> list[dict]:
@@ -199,6 +225,7 @@ def fit_descents(
     # the curves are found on the gyro's curvature (the line's own would show the offset's
     # error as short extra curves), then fitted to the line's points
     kappa = gaussian_filter1d(fused["kappa"], KAPPA_SMOOTH / GRID_STEP, mode="nearest")
+    kappa = _without_small_turns(fused["station"], kappa)
     plan = fit_plan(
         g, p[:, :2], noise=FIT_NOISE, merge_gap=MERGE_GAP, kappa=(fused["station"], kappa)
     )

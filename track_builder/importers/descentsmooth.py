@@ -25,7 +25,11 @@ OFFSET_PRIOR = 0.3  # m/s^2: accelerometer offset per axis (a MEMS part's zero-g
 # the runners hold the sled's velocity to its x'-y' plane (it does not move along its z'
 # axis, within SLIP_NORMAL m/s) and close to its x' axis (sideways within SLIP_LATERAL m/s:
 # slip angles of 1-2 degrees at 25 m/s), bounds applied every SLIP_EVERY s
-SLIP_NORMAL = 0.1
+SLIP_NORMAL = 0.05
+# while the sled rolls across the bowl (from one wall to the other) its velocity leaves the
+# x'-y' plane by up to ~0.5 degrees (the simulated sled: along -z' at about 0.003 v |roll
+# rate|): the bound widens by ROLL_SLIP v |roll rate| (m/s; v m/s, rate rad/s)
+ROLL_SLIP = 0.01
 SLIP_LATERAL = 0.5
 SLIP_EVERY = 0.1
 # state: station, velocity (world x, y, z), tilt error (world x, y), the accelerometer's
@@ -112,7 +116,10 @@ def smooth_descent(d: Descent, *, imu_height: float = IMU_HEIGHT) -> dict[str, n
     ex, ey, ez = m[:, :, 0], m[:, :, 1], m[:, :, 2]
     left = _left(ex)
     hdir = np.column_stack([left[:, 1], -left[:, 0], np.zeros(len(t))])  # heading, horizontal
+    # the station's rate follows the IMU's own lateral offset: the wall's under it, plus its
+    # height above the ice along z' (on a wall, towards the track's inside)
     u, _ = _wall_position(ez, left)
+    u = u + imu_height * np.einsum("ij,ij->i", ez, left)
     yaw_rate = np.einsum("ijk,ik->ij", m, w)[:, 2]
     fw = np.einsum("ijk,ik->ij", m, f)  # specific force, world frame (estimated attitude)
     acc = fw + np.array([0.0, 0.0, -G])
@@ -184,7 +191,8 @@ def smooth_descent(d: Descent, *, imu_height: float = IMU_HEIGHT) -> dict[str, n
         if k % every == 0:
             # the true axes are (I - [d x]) of the estimated: (a - d x a) . v = 0, linearised
             vv = kf.x[X_V : X_V + 3]
-            for axis, sig in ((ez[k], SLIP_NORMAL), (ey[k], SLIP_LATERAL)):
+            normal = SLIP_NORMAL + ROLL_SLIP * float(np.linalg.norm(vv)) * abs(float(w[k, 0]))
+            for axis, sig in ((ez[k], normal), (ey[k], SLIP_LATERAL)):
                 hk = np.zeros((1, nx))
                 hk[0, X_V : X_V + 3] = axis
                 hk[0, X_DX : X_DY + 1] = -np.cross(axis, vv)[:2]
@@ -215,6 +223,7 @@ def smooth_descent(d: Descent, *, imu_height: float = IMU_HEIGHT) -> dict[str, n
         "v_sigma": v_sigma,
         "accel_offset": xsm[0, X_O : X_O + 3],
         "line": line,
+        "path": p,
         "u": u,
         "wall": hw,
         "yaw_rate": yaw_rate,
