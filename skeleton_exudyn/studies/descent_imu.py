@@ -14,7 +14,8 @@ errors (+-1 %), misalignment and vibration of the mounting.
 The IMU sits at the sled's reference point (the run log's ``pos``); its axes are the sled
 frame (x' forward, y' left, z' up). The log's rows (the physics step, 100 per second at
 dt = 0.01 s) give each row's mean specific force and mean body rate over the step to the
-next row: the velocity's and the attitude's change over the step. The descent starts from
+next row: the velocity's and the attitude's change over the step (the specific force in
+the sled frame of the step's middle attitude). The descent starts from
 rest: ``rest`` seconds of rows at negative times hold the start attitude still (the
 sled held at the start before the push; the simulator starts the descent at its start
 speed, so the push itself is not in the record).
@@ -80,8 +81,11 @@ def imu_from_log(
     dt = np.diff(t)
     a_world = np.diff(vel, axis=0) / dt[:, None]
     gvec = np.array([0.0, 0.0, -G])
-    f = rot[:-1].inv().apply(a_world - gvec)
     w = (rot[:-1].inv() * rot[1:]).as_rotvec() / dt[:, None]
+    # the step's mean specific force in the sled frame: the velocity change less gravity,
+    # seen from the step's middle attitude (the sled frame turns during the step)
+    mid = rot[:-1] * Rotation.from_rotvec(0.5 * w * dt[:, None])
+    f = mid.inv().apply(a_world - gvec)
     t = t[:-1] - t[0]
     step = float(np.median(dt))
     n_rest = int(round(rest / step))

@@ -59,8 +59,10 @@ def test_exact_record_integrates_back_to_the_log_attitude():
     err = (rot * truth.inv()).magnitude()
     assert np.max(err) < 1e-9 and np.allclose(bg, 0.0)
     # the specific force is the log's acceleration less gravity, in the sled frame
-    a_world = rot.apply(acc[t >= 0]) + np.array([0.0, 0.0, -9.81])
-    a_log = np.diff(log["vel"], axis=0) / 0.01
+    # (seen from the step's middle attitude)
+    mid = rot[:-1] * Rotation.from_rotvec(0.5 * gyro[t >= 0][:-1] * 0.01)
+    a_world = mid.apply(acc[t >= 0][:-1]) + np.array([0.0, 0.0, -9.81])
+    a_log = np.diff(log["vel"], axis=0)[:-1] / 0.01
     assert np.allclose(a_world, a_log, atol=1e-9)
 
 

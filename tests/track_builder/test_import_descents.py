@@ -17,7 +17,7 @@ from scipy.spatial.transform import Rotation
 
 from track_builder.errors import TrackSpecError
 from track_builder.importers import import_descents
-from track_builder.importers.descentcsv import read_descent, read_timing
+from track_builder.importers.descentcsv import Descent, read_descent, read_timing
 from track_builder.importers.descentsmooth import smooth_descent
 from track_builder.spec import load_spec
 
@@ -208,3 +208,42 @@ def test_cli_bad_record_exit_2_nothing_written(record, tmp_path):
         [*cmd, str(d / "run1.csv"), "--out", str(out)], capture_output=True, text=True
     )
     assert r.returncode == 2 and "--timing" in r.stderr
+
+
+def circle_descent(offset: np.ndarray, turns: float = 1.5) -> tuple[Descent, float, float]:
+    """An exact IMU record (100 rows/s) of a sled upright on a level circle (radius R m, speed
+    V m/s, turning left; the lateral runner force holds it on the circle), its
+    accelerometer reading ``offset`` (sled frame, m/s^2) too; timing every 1/8 turn.
+    Returns the descent, R and V."""
+    r, v, dt = 30.0, 10.0, 0.01
+    duration = turns * 2 * math.pi * r / v
+    t = np.arange(-2.0, duration, dt)
+    moving = t >= 0
+    f = np.where(moving[:, None], [0.0, v * v / r, G], [0.0, 0.0, G]) + offset
+    gyro = np.where(moving[:, None], [0.0, 0.0, v / r], [0.0, 0.0, 0.0])
+    tm = np.arange(0.25, duration - 0.1, 2 * math.pi * r / v / 8)
+    marks = tuple((f"P{k}", float(v * x), float(x)) for k, x in enumerate(tm))
+    return Descent("c.csv", "c", t, f, gyro, "", marks), r, v
+
+
+def test_accelerometer_offset_seen_as_the_sled_turns():
+    from track_builder.importers.descentsmooth import attitude
+
+    offset = np.array([0.15, -0.2, 0.1])  # ~2 % g: read as a 1.2 / 0.9 degree tilt at rest
+    d, r, v = circle_descent(offset)
+    rot, _ = attitude(d)
+    # the levelled start attitude's error (world frame): the offset read as tilt at rest
+    true_tilt = rot[0].as_rotvec()[:2]
+    assert np.degrees(np.abs(true_tilt)).min() > 0.8
+    e = smooth_descent(d)
+    # the no-slip bounds see the tilt error and the offsets as the heading turns
+    assert np.degrees(np.abs(e["tilt_error"] - true_tilt)).max() < 0.05
+    assert np.allclose(e["accel_offset"], offset, atol=0.01)
+    # the path stays level (uncorrected, a 1.2 degree tilt would move it 0.6 m up and down)
+    z = e["path"][:, 2]
+    assert np.ptp(z) < 0.05
+    # a circle of the radius (least-squares fit: x^2 + y^2 = 2 a x + 2 b y + c) and speed
+    x, y = e["path"][:, 0], e["path"][:, 1]
+    a, b, c = np.linalg.lstsq(np.column_stack([2 * x, 2 * y, np.ones_like(x)]), x * x + y * y)[0]
+    assert math.sqrt(c + a * a + b * b) == pytest.approx(r, abs=0.1)
+    assert np.allclose(e["v"], v, atol=0.05)

@@ -124,7 +124,7 @@ def import_descents(
         "plan": "fused descents (IMU + timing, RTS smoother) fitted as straights, clothoids "
         "and arcs (track_builder.importers.descents, linefit)",
         "elevation": (
-            "integrated pitch, "
+            "the strapdown velocity's vertical, integrated, "
             + (
                 f"anchored to the known elevations {start_elevation:g} / {finish_elevation:g} m"
                 if start_elevation is not None and finish_elevation is not None

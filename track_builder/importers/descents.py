@@ -37,18 +37,20 @@ Method (per descent, then fused)
 1. Attitude: the gyro offsets are the rows at rest (mean); the start attitude's roll and
    pitch from the mean specific force at rest (yaw 0: the descent's own frame); then the
    offset-corrected rates integrated (one rotation per row).
-2. Speed and station by a Kalman filter and RTS smoother (filterpy) on the state
-   (station s, speed v, along-track acceleration error b, start tilt error d (world x, y),
-   1): the sled moves along its x' axis (no side slip), so
-   dv/dt = f_x' - g (x'.z) - b + g (d x x').z. At rest the accelerometer's offset o is read
-   as tilt (d), so there b = g (d x x').z (a pseudo-measurement); as the sled turns, the
-   world-fixed tilt error projects differently on its direction and the timing points
-   see it: d is estimated and taken off the attitude before the path is integrated (the
-   elevation's error would otherwise grow with every turn). The station (of the profile line)
-   advances as ds/dt = v_h + psi_dot u, v_h the horizontal speed, psi_dot the yaw rate about
-   the vertical and u the sled's lateral offset from the line (+ left; the inner-outer
-   travel difference in a curve). The timing points anchor s, the speed traps v; b is a
-   random walk (it takes up the accelerometer's offset and the pitch error it leaves).
+2. Velocity and station by a Kalman filter and RTS smoother (filterpy) on the state
+   (station s, velocity v (world x, y, z), start tilt error d (world x, y), accelerometer
+   offset o (sled x', y', z'), 1): strapdown, dv/dt = R f + g - d x (R f) - R o, R the
+   gyro's attitude. At rest the attitude was levelled on the measured specific force, so
+   there G d_y + (R o)_x = 0 and -G d_x + (R o)_y = 0 (pseudo-measurements). The runners
+   hold the sled's velocity to its x'-y' plane (no motion along z', within 0.05 m/s, more
+   while the sled rolls across the bowl) and close to its x' axis (sideways within
+   0.5 m/s: the slip), bounds applied every 0.1 s: as the sled turns and rolls on the walls
+   they make d and o observable (the old error of this method: the accelerometer's offset
+   read as tilt at rest, 1-2 degrees, whose pitch part is the elevation's slope), and the
+   side slip lives in the velocity, not in a grade. The station (of the profile line)
+   advances as ds/dt = v . h + psi_dot u, h the horizontal heading, psi_dot the yaw rate
+   about the vertical and u the IMU's lateral offset from the line (+ left; the inner-outer
+   travel difference in a curve). The timing points anchor s, the speed traps |v|.
 3. Where the sled rides in the section: the tilt of its z' axis across the track is the
    inclination of the wall under it; on the builder's parametric curve wall (a 1 m bowl
    from the floor's end, :mod:`track_builder.sections`, for every wall of at least 1.6 m)
@@ -56,8 +58,9 @@ Method (per descent, then fused)
    wall: a sled tilted to the left rides on the right wall. Below ``FLOOR_TILT`` the offset
    fades linearly to 0 (on the flat floor the tilt does not say where the sled is across
    it, within +-0.625 m).
-4. The profile line: the sled's path (speed times its x' axis, integrated) less its offset
-   in the section and its reference point's height above the ice (``imu_height``).
+4. The profile line: the sled's path (the smoothed velocity, integrated) less its offset in
+   the section and its reference point's height above the ice (``imu_height``), both from
+   the tilt-corrected attitude.
 5. Fusion: every descent's line resampled 1 m apart on the stations all descents cover,
    rotated and shifted onto the first descent's (least squares, plan), elevations shifted to
    the known start elevation (or the first descent's) and, with a known finish elevation,
@@ -65,7 +68,10 @@ Method (per descent, then fused)
    the mean is the estimate, the spread over descents over sqrt(n) its uncertainty.
 6. The fused line, smoothed over ``SMOOTH`` m, fitted as the builder's straights,
    clothoids and arcs and an elevation table (:mod:`track_builder.importers.linefit`, the
-   alignment importer's fit); the line is continued straight ``EXTEND`` m beyond the data
+   alignment importer's fit); the curves are first found on the gyro's curvature (yaw rate
+   over the station's rate, fused; stretches turning less than ``MIN_CURVE_TURN`` are none),
+   not on the line's own, where the offset's error in the clothoids (where the real section
+   eases) shows as short extra curves; the line is continued straight ``EXTEND`` m beyond the data
    at both ends. A curve's design speed is the fused speed in its arc (median), its wall
    height rule 8 of the track rules (no IMU sees the wall above the sled), at least the
    highest point a descent reached plus 0.5 m.

@@ -121,7 +121,12 @@ def smooth_descent(d: Descent, *, imu_height: float = IMU_HEIGHT) -> dict[str, n
     u, _ = _wall_position(ez, left)
     u = u + imu_height * np.einsum("ij,ij->i", ez, left)
     yaw_rate = np.einsum("ijk,ik->ij", m, w)[:, 2]
-    fw = np.einsum("ijk,ik->ij", m, f)  # specific force, world frame (estimated attitude)
+    # specific force, world frame (estimated attitude): a row's mean force over the step to
+    # the next row, turned by the step's middle attitude (half the row's rotation)
+    half = Rotation.from_rotvec(0.5 * w[:-1] * np.diff(t)[:, None]).as_matrix()
+    mm = m.copy()
+    mm[:-1] = np.einsum("ijk,ikl->ijl", m[:-1], half)
+    fw = np.einsum("ijk,ik->ij", mm, f)
     acc = fw + np.array([0.0, 0.0, -G])
     dt = np.diff(t)
 
@@ -174,7 +179,7 @@ def smooth_descent(d: Descent, *, imu_height: float = IMU_HEIGHT) -> dict[str, n
             # dv/dt = R f + g - d x (R f) - R o
             fk[X_V : X_V + 3, X_ONE] = h * acc[j]
             fk[X_V : X_V + 3, X_DX : X_DY + 1] = h * _cross_matrix(fw[j])[:, :2]
-            fk[X_V : X_V + 3, X_O : X_O + 3] = -h * m[j]
+            fk[X_V : X_V + 3, X_O : X_O + 3] = -h * mm[j]
             qk = np.zeros((nx, nx))
             qk[X_S, X_S] = Q_STATION**2 * h
             qk[X_V : X_V + 3, X_V : X_V + 3] = Q_VELOCITY**2 * h * np.eye(3)
