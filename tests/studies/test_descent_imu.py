@@ -107,12 +107,12 @@ def test_banked_curve_from_three_descents(tmp_path):
     r = _reconstruct("banked_curve", "banked_curve.toml", 3, tmp_path)
     err = r["err"]
     assert err["compared_m"] > 350
-    assert err["plan_rms"] <= 1.0, err
-    # the issue's target is 0.3 m; reached: 0.42-0.43 m (seeds 0 and 7). The simulated sled
-    # slips sideways by up to 1.3 degrees in the clothoids, and on a wall rolled 69 degrees
-    # that tilts its x' axis off its velocity: 0.8 m of elevation over the curve, which no
-    # IMU on the sled can tell from a grade (measured on the truth's own attitude)
-    assert err["elevation_rms"] <= 0.5, err
+    assert err["plan_rms"] <= 1.0, err  # reached (seed 7): 0.064 m
+    assert err["elevation_rms"] <= 0.3, err  # reached (seed 7): 0.085 m
+    # the reported uncertainty (the spread over the descents) is of the error's size
+    rep = r["rep"]
+    assert rep["plan_sigma_rms"] >= 0.5 * err["plan_rms"], (rep, err)
+    assert rep["elevation_sigma_rms"] >= 0.5 * err["elevation_rms"], (rep, err)
     curves = [g for g in r["rec"].segments if g.kind == "curve"]
     assert len(curves) == 1 and curves[0].direction == "left"
     assert curves[0].radius == pytest.approx(25.0, rel=0.03)

@@ -247,3 +247,38 @@ def test_accelerometer_offset_seen_as_the_sled_turns():
     a, b, c = np.linalg.lstsq(np.column_stack([2 * x, 2 * y, np.ones_like(x)]), x * x + y * y)[0]
     assert math.sqrt(c + a * a + b * b) == pytest.approx(r, abs=0.1)
     assert np.allclose(e["v"], v, atol=0.05)
+
+
+def test_import_reads_only_its_inputs(record, tmp_path, monkeypatch):
+    """The reconstruction never sees a truth: every file it opens is one of its inputs or
+    its own output, and the shipped tracks cannot be found while it runs."""
+    import builtins
+    import io
+    import os
+
+    import track_builder.track as track_mod
+
+    d, _ = record
+    opened: list[Path] = []
+    real_open, real_io_open, real_os_open = builtins.open, io.open, os.open
+
+    def spy(real):
+        def wrapped(file, *a, **k):
+            if isinstance(file, (str, Path)):
+                opened.append(Path(file).resolve())
+            return real(file, *a, **k)
+
+        return wrapped
+
+    def no_tracks(*_a, **_k):
+        raise AssertionError("the import looked up a shipped track")
+
+    monkeypatch.setattr(builtins, "open", spy(real_open))
+    monkeypatch.setattr(io, "open", spy(real_io_open))
+    monkeypatch.setattr(os, "open", spy(real_os_open))
+    monkeypatch.setattr(track_mod, "resolve_track_path", no_tracks)
+    import_descents([d / "run1.csv", d / "run2.csv"], tmp_path / "t.toml", timing=d / "timing.csv")
+    allowed = {d.resolve(), tmp_path.resolve()}
+    outside = [p for p in opened if not any(p.is_relative_to(a) for a in allowed)]
+    assert (d / "run1.csv").resolve() in opened and (d / "timing.csv").resolve() in opened
+    assert not [p for p in outside if p.suffix in (".csv", ".toml", ".npz")], outside
