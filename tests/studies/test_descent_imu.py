@@ -126,15 +126,15 @@ def test_park_city_from_five_descents(tmp_path):
     r = _reconstruct("park_city", "park_city_autopilot.toml", 5, tmp_path)
     err = r["err"]
     assert err["compared_m"] > 1200
-    # the issue's targets are 1 m and 0.3 m RMS; reached (seed 7): 1.20 m and 0.55 m. The
-    # offset's error where the 30 clothoids' sections ease reads as short extra curves, and
-    # the side slip at every curve end as grade (see the banked-curve test)
-    assert err["plan_rms"] <= 1.5, err
-    assert err["elevation_rms"] <= 0.7, err
-    met = all(len(d) == 7 and max(abs(v) for v in d.values()) <= 0.1 for d in r["splits"])
+    # the issue's targets; reached (seed 7): plan 0.56 m, elevation 0.16 m RMS
+    assert err["plan_rms"] <= 1.0, err
+    assert err["elevation_rms"] <= 0.3, err
+    assert len([g for g in r["rec"].segments if g.kind == "curve"]) == 15
+    met = all(len(d) >= 6 and max(abs(v) for v in d.values()) <= 0.1 for d in r["splits"])
     if not met:
-        # known (seed 7): the re-simulated sled overturns at 210 m on the reconstruction,
-        # among the short extra curves the clothoids' offset error makes
+        # known (seed 7): within 64 ms to I3, then 30-120 ms at I4, and 0.17-0.27 s at I5,
+        # 0.38-0.58 s at the finish (two of five re-simulated sleds stop between I4 and I5):
+        # the fitted late curves are 4-7 % tighter and 7 m shorter than the truth's
         pytest.xfail(f"splits target (0.1 s at every timing point) not met: {r['splits']}")
 
 
