@@ -59,8 +59,10 @@ def test_exact_record_integrates_back_to_the_log_attitude():
     err = (rot * truth.inv()).magnitude()
     assert np.max(err) < 1e-9 and np.allclose(bg, 0.0)
     # the specific force is the log's acceleration less gravity, in the sled frame
-    a_world = rot.apply(acc[t >= 0]) + np.array([0.0, 0.0, -9.81])
-    a_log = np.diff(log["vel"], axis=0) / 0.01
+    # (seen from the step's middle attitude)
+    mid = rot[:-1] * Rotation.from_rotvec(0.5 * gyro[t >= 0][:-1] * 0.01)
+    a_world = mid.apply(acc[t >= 0][:-1]) + np.array([0.0, 0.0, -9.81])
+    a_log = np.diff(log["vel"], axis=0)[:-1] / 0.01
     assert np.allclose(a_world, a_log, atol=1e-9)
 
 
@@ -105,12 +107,12 @@ def test_banked_curve_from_three_descents(tmp_path):
     r = _reconstruct("banked_curve", "banked_curve.toml", 3, tmp_path)
     err = r["err"]
     assert err["compared_m"] > 350
-    assert err["plan_rms"] <= 1.0, err
-    # the issue's target is 0.3 m; reached: 0.42-0.43 m (seeds 0 and 7). The simulated sled
-    # slips sideways by up to 1.3 degrees in the clothoids, and on a wall rolled 69 degrees
-    # that tilts its x' axis off its velocity: 0.8 m of elevation over the curve, which no
-    # IMU on the sled can tell from a grade (measured on the truth's own attitude)
-    assert err["elevation_rms"] <= 0.5, err
+    assert err["plan_rms"] <= 1.0, err  # reached (seed 7): 0.064 m
+    assert err["elevation_rms"] <= 0.3, err  # reached (seed 7): 0.085 m
+    # the reported uncertainty (the spread over the descents) is of the error's size
+    rep = r["rep"]
+    assert rep["plan_sigma_rms"] >= 0.5 * err["plan_rms"], (rep, err)
+    assert rep["elevation_sigma_rms"] >= 0.5 * err["elevation_rms"], (rep, err)
     curves = [g for g in r["rec"].segments if g.kind == "curve"]
     assert len(curves) == 1 and curves[0].direction == "left"
     assert curves[0].radius == pytest.approx(25.0, rel=0.03)
@@ -124,15 +126,15 @@ def test_park_city_from_five_descents(tmp_path):
     r = _reconstruct("park_city", "park_city_autopilot.toml", 5, tmp_path)
     err = r["err"]
     assert err["compared_m"] > 1200
-    # the issue's targets are 1 m and 0.3 m RMS; reached (seed 7): 1.20 m and 0.55 m. The
-    # offset's error where the 30 clothoids' sections ease reads as short extra curves, and
-    # the side slip at every curve end as grade (see the banked-curve test)
-    assert err["plan_rms"] <= 1.5, err
-    assert err["elevation_rms"] <= 0.7, err
-    met = all(len(d) == 7 and max(abs(v) for v in d.values()) <= 0.1 for d in r["splits"])
+    # the issue's targets; reached (seed 7): plan 0.56 m, elevation 0.16 m RMS
+    assert err["plan_rms"] <= 1.0, err
+    assert err["elevation_rms"] <= 0.3, err
+    assert len([g for g in r["rec"].segments if g.kind == "curve"]) == 15
+    met = all(len(d) >= 6 and max(abs(v) for v in d.values()) <= 0.1 for d in r["splits"])
     if not met:
-        # known (seed 7): the re-simulated sled overturns at 210 m on the reconstruction,
-        # among the short extra curves the clothoids' offset error makes
+        # known (seed 7): within 64 ms to I3, then 30-120 ms at I4, and 0.17-0.27 s at I5,
+        # 0.38-0.58 s at the finish (two of five re-simulated sleds stop between I4 and I5):
+        # the fitted late curves are 4-7 % tighter and 7 m shorter than the truth's
         pytest.xfail(f"splits target (0.1 s at every timing point) not met: {r['splits']}")
 
 
