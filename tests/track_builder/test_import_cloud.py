@@ -1,7 +1,10 @@
 """Point-cloud import: a noisy scan (1.5 cm noise, outliers, holes, uneven density) of a known
-track is fitted back: profile line within 5 cm, sections within 2 cm RMS; bad files refused."""
+track is fitted back: profile line within 5 cm, sections within 2 cm RMS (parametric walls
+and a marked-frame wall outside the parametric family); bad files refused."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -12,8 +15,8 @@ from track_builder.importers.cloud import import_cloud
 from track_builder.importers.cloudread import iter_chunks, read_sample
 from track_builder.importers.cloudtruth import sample_cloud
 from track_builder.importers.truth import line_errors, surface_errors
-from track_builder.spec import load_spec
-from track_builder.track import build_track, load_track
+from track_builder.spec import SectionSource, load_spec
+from track_builder.track import build_track, load_track, resolve_track_path
 
 
 @pytest.fixture(scope="module")
@@ -102,3 +105,73 @@ def test_s_bend_cloud_right_and_left_curves(tmp_path):
     assert line_errors(truth.centerline, CenterLine(rec))["line3d_max"] < 0.05
     err = surface_errors(truth, build_track(rec))
     assert err["section_rms"] < 0.02 and err["section_rms_curves"] < 0.02, err
+
+
+def test_parametric_curve_keeps_the_parametric_section(banked):
+    # the banked curve's wall is the builder's parametric one: the marked frames do not fit
+    # its points clearly better, so the import keeps the one-number section (no CSV)
+    _, rec, _, cloud = banked
+    assert rec.segments[1].section.kind == "parametric"
+    assert not list(cloud.parent.glob("*_sections.csv"))
+
+
+def test_frames_csv_reads_back_to_the_same_marked_points(tmp_path):
+    from track_builder.importers.cloudframes import frames_csv_text
+    from track_builder.sections import normalize_marked
+    from track_builder.spec import read_marked_points
+
+    truth = load_spec(resolve_track_path("park_city")).segments[1].section.points
+    marked = np.stack([normalize_marked(p) for p in truth])
+    (tmp_path / "f.csv").write_text(frames_csv_text(marked))
+    back = read_marked_points(tmp_path / "f.csv")
+    assert sorted(back) == [1, 2, 3, 4]
+    got = np.stack([normalize_marked(back[f]) for f in sorted(back)])
+    assert np.max(np.abs(got - marked)) < 1e-4  # 0.1 mm pixels
+
+
+@pytest.fixture(scope="module")
+def marked_curve(tmp_path_factory):
+    """A short track whose curve has Park City curve 1's marked frames (a wide bowl, not
+    the parametric family), scanned with the cloud noise model, imported."""
+    import shutil
+
+    d = tmp_path_factory.mktemp("frames")
+    shutil.copy(resolve_track_path("park_city").with_name("park_city_curve1.csv"), d)
+    (d / "mc.toml").write_text(
+        '[track]\nname = "mc"\nstart_station = 5.0\n\n'
+        '[[segment]]\nkind = "straight"\nlength = 25.0\n\n'
+        '[[segment]]\nkind = "curve"\nlength = 37.9\nradius = 35.0\ndirection = "left"\n'
+        "clothoid_in = 17.1\nclothoid_out = 17.1\ndesign_speed = 14.17\n"
+        'section = { csv = "park_city_curve1.csv" }\n\n'
+        '[[segment]]\nkind = "straight"\nlength = 25.0\n\n'
+        "[elevation]\ntable = [[0.0, 100.0], [90.0, 91.0]]\n"
+    )
+    truth = load_track(d / "mc.toml", progress=False)
+    cloud = sample_cloud(truth, d / "mc.las", 90_000, seed=5)
+    rep = import_cloud(cloud, d / "mc_rec.toml", progress=False)
+    return truth, load_spec(d / "mc_rec.toml"), rep, d
+
+
+def test_marked_frame_curve_sections_within_2cm(marked_curve):
+    truth, rec, rep, d = marked_curve
+    assert rec.segments[1].section.kind == "csv"
+    assert (d / "mc_rec_sections.csv").is_file()
+    assert len(rec.segments[1].section.frames) == 4
+    err = surface_errors(truth, build_track(rec))
+    assert err["section_rms_curves"] < 0.02, err
+    assert line_errors(truth.centerline, CenterLine(rec))["line3d_max"] < 0.05
+    # the parametric section (its best wall height) misses this bowl by far more
+    par = load_spec(d / "mc_rec.toml")
+    segs = list(par.segments)
+    segs[1] = dataclasses.replace(segs[1], section=SectionSource(), wall_height=2.3)
+    worse = surface_errors(truth, build_track(dataclasses.replace(par, segments=tuple(segs))))
+    assert worse["section_rms_curves"] > 3 * err["section_rms_curves"], (worse, err)
+
+
+def test_existing_sections_csv_refused_before_the_fit(tmp_path, banked):
+    from track_builder.files import OutputExistsError
+
+    (tmp_path / "o_sections.csv").write_text("keep me\n")
+    with pytest.raises(OutputExistsError):
+        import_cloud(banked[3], tmp_path / "o.toml", progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o_sections.csv"]

@@ -24,7 +24,10 @@ kept sample, ``SAMPLE`` points):
 5. per curve the outer wall height of the parametric section (the only free parameter of
    the builder's parametric section) by a bounded 1-D robust fit of the section to the
    sampled points in the curve, expressed in the fitted line's moving frame (y along L, z
-   along U);
+   along U); then marked frames (the spec's csv sections, 4 per curve, their outer walls
+   free: track_builder.importers.cloudframes) fitted to the same points, kept where they
+   fit clearly better (RMS below ``FRAME_GAIN`` times the parametric one) and written to
+   ``<out stem>_sections.csv`` beside the spec (both files or neither);
 6. pass 2: every point's distance to the built surface in its section plane (points more
    than ``OUTLIER`` from it are counted as outliers and left out of the RMS).
 """
@@ -32,9 +35,11 @@ kept sample, ``SAMPLE`` points):
 from __future__ import annotations
 
 import hashlib
+import tempfile
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from ..centerline import CenterLine
 from ..errors import TrackSpecError
@@ -43,11 +48,15 @@ from ..layout import parse_checked_spec
 from ..spec import load_spec, parse_spec
 from ..track import build_track
 from .alignment import design_speed_rule, fit_elevation
+from .cloudframes import FRAMES, fit_curve_frames, frames_csv_text
 from .cloudprofile import find_ends, march_centres
 from .cloudread import read_sample
 from .cloudsection import curve_wall_fit, polyline_distance, section_coords, surface_residuals
 from .linefit import fit_plan
 from .specwrite import spec_dict, write_spec
+
+# marked frames replace the parametric section where their RMS is below this share of its RMS
+FRAME_GAIN = 0.9
 
 
 def import_cloud(
@@ -63,7 +72,12 @@ def import_cloud(
 ) -> dict:
     """Fit a track spec to a point cloud and write it to ``out`` (existing files refused
     unless ``force``); returns the report (m)."""
+    from ..files import check_target
+
     path = Path(path)
+    csv_name = f"{Path(out).stem}_sections.csv"
+    # the --force rule for the sections CSV that may be written beside the spec, up front
+    check_target(Path(out).with_name(csv_name), force=force, what="sections CSV")
     sample, total, stride = read_sample(path, progress=progress)
     a, b = find_ends(sample)
     centres = march_centres(sample, a, b, progress=progress)
@@ -90,6 +104,11 @@ def import_cloud(
     for c, (h, _, _) in zip(curves, walls, strict=True):
         c["wall_height"] = h
     spec_d = spec_dict(name, plan, (knots, zt), curves, start=start, finish=finish)
+    frames, sections, notes = _fit_frames(spec_d, line, sample, csv_name, progress)
+    if frames:
+        spec_d = spec_dict(
+            name, plan, (knots, zt), curves, start=start, finish=finish, sections=sections
+        )
     sha = hashlib.sha256()
     with open_input(path, "point cloud", None, TrackSpecError) as fh:
         for blk in iter(lambda: fh.read(1 << 22), b""):
@@ -108,14 +127,19 @@ def import_cloud(
         "elevation_residual_rms_m": float(np.sqrt(np.mean(rz**2))),
         "curves": [
             f"C{k + 1}: wall_height {c['wall_height']:.3f} m fitted to {n} points "
-            f"({r * 100:.1f} cm RMS); design_speed {c['design_speed']:.2f} m/s from rule 4 "
-            "(not in the surface: the parametric section does not depend on it)"
-            for k, (c, (_, r, n)) in enumerate(zip(curves, walls, strict=True))
+            f"({r * 100:.1f} cm RMS); {note}; design_speed {c['design_speed']:.2f} m/s "
+            "from rule 4 (not in the surface: the sections do not depend on it)"
+            for k, (c, (_, r, n), note) in enumerate(zip(curves, walls, notes, strict=True))
         ],
     }
+    if frames:
+        source["sections_csv"] = csv_name
     spec_d["source"] = source
-    tmp_spec = parse_spec(spec_d, f"{name}.toml")
-    track = build_track(tmp_spec, progress=progress)
+    with tempfile.TemporaryDirectory() as tmp:
+        if frames:  # the spec reads its csv sections beside it
+            (Path(tmp) / csv_name).write_text(frames_csv_text(np.concatenate(frames)))
+        tmp_spec = parse_spec(spec_d, f"{name}.toml", base_dir=Path(tmp))
+        track = build_track(tmp_spec, progress=progress)
     surf = surface_residuals(track, path, progress=progress)
     source.update({k + "_m" if "residual" in k else k: v for k, v in surf.items()})
     header = (
@@ -124,7 +148,10 @@ def import_cloud(
         f"{surf['surface_residual_rms'] * 100:.1f} cm RMS over {surf['surface_points']} points; "
         "see [source]."
     )
-    write_spec(spec_d, out, header, force=force)
+    if frames:
+        _write_with_sections(spec_d, out, header, csv_name, np.concatenate(frames), force)
+    else:
+        write_spec(spec_d, out, header, force=force)
     rep = {
         "points": total,
         "sample": len(sample),
@@ -147,6 +174,51 @@ def import_cloud(
             _preview(load_spec(out), track, sample, centres, plan, rz, preview, force)
         )
     return rep
+
+
+def _fit_frames(spec_d: dict, line, sample, csv_name: str, progress: bool) -> tuple:
+    """Marked frames for every curve whose points they fit clearly better than the
+    parametric section (RMS below ``FRAME_GAIN`` times the parametric one): (frames list,
+    per-curve section entries for spec_dict (None = parametric), per-curve notes)."""
+    spec = parse_spec(spec_d | {"source": {}}, "fit.toml")
+    frames, sections, notes = [], [], []
+    curve_idx = [j for j, g in enumerate(spec.segments) if g.kind == "curve"]
+    for j in tqdm(curve_idx, desc="curve sections", unit=" curve", disable=not progress):
+        fr, rms_f, rms_p, n = fit_curve_frames(spec, line, j, sample)
+        if n >= 200 and rms_f < FRAME_GAIN * rms_p:
+            first = FRAMES * len(frames) + 1
+            frames.append(fr)
+            sections.append({"csv": csv_name, "frames": list(range(first, first + FRAMES))})
+            notes.append(
+                f"section: {FRAMES} marked frames fitted to {n} points ({rms_f * 100:.2f} cm "
+                f"RMS; the parametric section's {rms_p * 100:.2f} cm)"
+            )
+        else:
+            sections.append(None)
+            notes.append(
+                f"section: parametric ({rms_p * 100:.2f} cm RMS; marked frames "
+                f"{rms_f * 100:.2f} cm, not better by {(1 - FRAME_GAIN) * 100:.0f} %)"
+            )
+    return frames, sections, notes
+
+
+def _write_with_sections(
+    spec_d: dict, out: str | Path, header: str, csv_name: str, frames: np.ndarray, force: bool
+) -> None:
+    """The spec and its sections CSV beside it, both or neither (files.Staging)."""
+    from ..files import Staging
+    from .specwrite import checked_text
+
+    out = Path(out)
+    csv_text = frames_csv_text(frames)
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / csv_name).write_text(csv_text)
+        text, _ = checked_text(spec_d, Path(tmp) / out.name, header)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with Staging(force=force) as stage:
+        stage.open(out, text=True).write(text)
+        stage.open(out.with_name(csv_name), text=True).write(csv_text)
+        stage.commit()
 
 
 def _preview(spec, track, sample, centres, plan, rz, path, force: bool = False) -> Path:
