@@ -72,11 +72,15 @@ def entry_path(spec_hash: str) -> Path:
 
 
 def file_sha256(path: Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
+    """Hex SHA-256 of a regular file's bytes (a FIFO or device is refused, not read)."""
+    with open_input(path, "cache grid", None) as fh:
+        return _sha256(fh)
+
+
+def _sha256(fh) -> str:
     h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
+    for block in iter(lambda: fh.read(1 << 20), b""):
+        h.update(block)
     return h.hexdigest()
 
 
@@ -92,16 +96,18 @@ def verify_entry(d: Path) -> tuple[SectionGrid, np.ndarray, dict]:
     if not isinstance(want, str):
         raise BadCacheEntry("no checksum (written by an older version)")
     try:
-        got = file_sha256(d / "grid.npz")
-    except OSError as e:
-        raise BadCacheEntry(f"grid.npz unreadable ({e})") from e
-    if got != want:
-        raise BadCacheEntry("grid.npz does not match its checksum (truncated or altered)")
-    try:
-        with np.load(d / "grid.npz", allow_pickle=False) as z:
-            arrays = {k: z[k] for k in _ARRAYS}
-            yz = z["yz"]
+        # one descriptor for the checksum and the arrays: a regular file (a FIFO planted in
+        # the entry would hang the read), and the bytes loaded are the bytes checked
+        with open_input(d / "grid.npz", "cache grid", None) as fh:
+            if _sha256(fh) != want:
+                raise BadCacheEntry("grid.npz does not match its checksum (truncated or altered)")
+            fh.seek(0)
+            with np.load(fh, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in _ARRAYS}
+                yz = z["yz"]
         grid = SectionGrid(**arrays)
+    except BadCacheEntry:
+        raise
     except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError) as e:
         raise BadCacheEntry(f"grid.npz unreadable ({e})") from e
     for name, a in (*arrays.items(), ("yz", yz)):
@@ -275,7 +281,7 @@ def list_entries() -> list[CacheEntry]:
         if n.startswith(".") or not d.is_dir():
             continue
         try:
-            meta = json.loads((d / "meta.json").read_text(encoding="utf-8"))
+            meta = read_json(d / "meta.json", "cache metadata", MAX_META_BYTES)
             name = meta.get("name") if isinstance(meta, dict) else None
             last = d.stat().st_mtime
         except (OSError, ValueError):

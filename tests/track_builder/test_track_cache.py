@@ -4,6 +4,8 @@ replaced; the next load reads the replaced entry silently."""
 from __future__ import annotations
 
 import json
+import os
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -55,6 +57,19 @@ def _garbage_meta(d: Path) -> None:
     (d / "meta.json").write_bytes(b"\x00\xff garbage")
 
 
+def _fifo(name: str):
+    def damage(d: Path) -> None:  # a FIFO in the entry: reading it would wait forever
+        (d / name).unlink()
+        os.mkfifo(d / name)
+
+    return damage
+
+
+def _device_grid(d: Path) -> None:
+    (d / "grid.npz").unlink()
+    (d / "grid.npz").symlink_to("/dev/zero")  # would read until memory runs out
+
+
 @pytest.mark.parametrize(
     "damage, words",
     [
@@ -63,8 +78,20 @@ def _garbage_meta(d: Path) -> None:
         (_nan_points, "non-finite"),
         (_no_checksum, "no checksum"),
         (_garbage_meta, "meta.json unreadable"),
+        (_fifo("meta.json"), "FIFO"),
+        (_fifo("grid.npz"), "FIFO"),
+        (_device_grid, "FIFO, device"),
     ],
-    ids=["truncated", "bit-flipped", "nan-points", "no-checksum", "garbage-meta"],
+    ids=[
+        "truncated",
+        "bit-flipped",
+        "nan-points",
+        "no-checksum",
+        "garbage-meta",
+        "fifo-meta",
+        "fifo-grid",
+        "device-grid",
+    ],
 )
 def test_bad_entry_is_rebuilt_and_replaced(entry: Path, damage, words, capsys) -> None:
     good = load_track(TRACK, progress=False).grid
@@ -80,3 +107,13 @@ def test_bad_entry_is_rebuilt_and_replaced(entry: Path, damage, words, capsys) -
     again = load_track(TRACK, progress=False)
     assert capsys.readouterr().err == "" and again.build_seconds < track.build_seconds
     assert not [p for p in entry.parent.iterdir() if p.name.startswith(".")]
+
+
+def test_listing_an_entry_with_a_fifo_for_its_metadata_does_not_hang(entry: Path) -> None:
+    _fifo("meta.json")(entry)
+    listed: list = []
+    worker = threading.Thread(target=lambda: listed.extend(cache.list_entries()), daemon=True)
+    worker.start()
+    worker.join(10.0)
+    assert not worker.is_alive(), "cache.list_entries() blocked on a FIFO"
+    assert [(e.path, e.name) for e in listed] == [(entry, "?")]
