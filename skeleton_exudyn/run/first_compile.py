@@ -107,6 +107,7 @@ _CO = "skeleton_exudyn.model.contact"
 _FO = "skeleton_exudyn.model.forces"
 _SF = "track_builder.surface"
 _SA = "skeleton_exudyn.model.surface_access"
+_RK = "skeleton_exudyn.solvers.reference_kernels"
 _WAIT = 600.0  # s, at most, for a kernel the other process compiles; then compile it here
 
 
@@ -120,7 +121,9 @@ def _plan(backend: str, contact: str, autopilot: bool) -> tuple[list, list]:
     the background compiles the track's surface evaluation (before the track build needs
     it), the kinematics below the surface query, the evaluation and the per-step record;
     this process, after the track, the force laws (which need no surface), the kernels
-    called from Python and the entry points that link the evaluation.
+    called from Python and the entry points that link the evaluation (Exudyn's user
+    functions; the reference solver's evaluation and step, its constraints going to the
+    background).
 
     The argument types are those a run passes: ``SledModel.compiled.arguments`` (the
     surface's five arrays, the packed mesh's two, the work buffer; every array C-contiguous
@@ -175,6 +178,17 @@ def _plan(backend: str, contact: str, autopilot: bool) -> tuple[list, list]:
                 (_EP, "exudyn_constraint_nb", (*args, q8, q8, b), evaluation),
                 (_EP, "exudyn_constraint_jacobian_nb", (*args, q8, q8), evaluation),
             ]
+    elif backend == "reference":
+        # its kernels take (surface, packed mesh, work) and link evaluate_nb
+        ref = (nt.Tuple(sarr), nt.Tuple((f1, i1)), f1)
+        linked = ((_EP, "evaluate_nb"),)
+        evaluate_args = (*ref, f1, f1, f1, f1, f2, f1, f2, f2, f1, f2)
+        # the constraints after the evaluation they link, before the record
+        background.insert(-1, (_RK, "sled_constraints_nb", (*ref, b, f1, f1, f2), ()))
+        here += [
+            (_RK, "sled_evaluate_nb", evaluate_args, linked),
+            (_RK, "sled_step_nb", (*ref, *(f1,) * 8), ((_RK, "sled_constraints_nb"),)),
+        ]
     return background, here
 
 
