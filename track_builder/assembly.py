@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from tqdm import tqdm
 
+from .assembly_nb import place_nb
 from .banking import smoothstep
 from .centerline import CenterLine
 from .grid import SectionGrid
@@ -98,7 +99,9 @@ def place_sections(line: CenterLine, s: np.ndarray, yz: np.ndarray) -> np.ndarra
     """3D points (K, 80, 3), m: P = C(s) + y L(s) + z U(s)."""
     c = line.position(s)
     _, lv, uv = line.frame(s)
-    return c[:, None, :] + yz[..., 0:1] * lv[:, None, :] + yz[..., 1:2] * uv[:, None, :]
+    out = np.empty(yz.shape[:2] + (3,))
+    place_nb(c, lv, uv, np.ascontiguousarray(yz, dtype=float), out)
+    return out
 
 
 def assemble(spec: TrackSpec, line: CenterLine | None = None, progress: bool = False) -> Assembled:

@@ -247,13 +247,15 @@ def section_u(section: np.ndarray) -> np.ndarray:
     section : (..., 80, 2). Polyline lengths corrected by those of the standard section,
     so u == w exactly on straights.
     """
+    from .assembly_nb import polyline_cum_nb  # numba: loaded where sections are assembled
+
     sec = np.asarray(section, dtype=float)
 
     def cum(p: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        q = p[..., idx, :]
-        first = np.linalg.norm(q[..., :1, :], axis=-1)
-        steps = np.linalg.norm(np.diff(q, axis=-2), axis=-1)
-        return np.cumsum(np.concatenate([first, steps], axis=-1), axis=-1)
+        flat = np.ascontiguousarray(p.reshape(-1, p.shape[-2], 2))
+        out = np.empty((flat.shape[0], len(idx)))
+        polyline_cum_nb(flat, idx, out)
+        return out.reshape(p.shape[:-2] + (len(idx),))
 
     std = standard_section()
     out = np.empty(sec.shape[:-1])
