@@ -431,4 +431,7 @@ def test_the_play_benchmark_times_the_play_loop_per_renderer(capsys):
     for c in out["cases"]:
         assert c["frames"] >= 2 and c["frame_ms_mean"] > 0 and len(c["load_average"]) == 2
     assert out["cases"][0]["submit_ms_mean"] > 0  # the 3D view's stages
+    for c in out["cases"]:  # what made the slow frames slow, and the process's CPU time
+        assert sum(c["slow_causes"].values()) == c["slow_frames"]
+        assert "physics" in c["parts_ms_median"] and c["process_cpu_s"] > 0
     assert main(argv[:-1] + ["--renderers", "gl", "--ghost", "missing.npz"]) == 2
