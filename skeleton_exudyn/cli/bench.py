@@ -23,6 +23,13 @@ def add_bench_parser(sub) -> None:
     p.add_argument("--no-cases", action="store_true", help="the descent only")
     p.add_argument("--out", help="also write the JSON result to this file")
     p.add_argument("--force", action="store_true", help="replace an existing --out file")
+    p.add_argument(
+        "--play",
+        type=float,
+        metavar="S",
+        help="also time the play loop: S s of a headless autopilot play at 1280x720 and "
+        "960x540, 3D and 2D view (python -m skeleton_exudyn.ui.view_bench play)",
+    )
     add_json_option(p)
     p.set_defaults(func=cmd_bench)
 
@@ -44,6 +51,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if duration is not None and not duration > 0:
         print("skeleton bench: --duration must be > 0", file=sys.stderr)
         return 2
+    play = getattr(args, "play", None)
+    if play is not None and not play > 0:
+        print("skeleton bench: --play must be > 0", file=sys.stderr)
+        return 2
     res = run_bench(
         args.steps,
         args.backend,
@@ -51,6 +62,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
         duration=duration,
         cases=not getattr(args, "no_cases", False),
     )
+    if play is not None:
+        from skeleton_exudyn.ui.view_bench import play_cases
+
+        try:
+            res["play"] = play_cases(play)
+        except RuntimeError as exc:
+            print(f"skeleton bench: play: {exc}", file=sys.stderr)
+            return 2
     if out:
         try:
             write_atomic(out, json.dumps(res, indent=1), force=force)
@@ -96,6 +115,13 @@ def print_descent(res: dict) -> None:
 def print_table(res: dict) -> None:
     """The bench result as a table on stdout."""
     print_descent(res)
+    for c in res.get("play", {}).get("cases", []):
+        print(
+            f"play {c['renderer']} {c['size']}: {c['fps']:.1f} fps, frame ms mean / p95 / max "
+            f"{c['frame_ms_mean']:.1f} / {c['frame_ms_p95']:.1f} / {c['frame_ms_max']:.1f}, "
+            f"{c['slow_frames']} of {c['frames']} over 20 ms ({c.get('cpu_slow_frames')} by "
+            f"CPU time), load {c['load_average'][0][0]:.1f}"
+        )
     if not res["cases"]:
         return
     print(f"dt = {res['dt']} s, {res['steps']} steps per case")

@@ -322,6 +322,21 @@ def play(args: argparse.Namespace) -> dict[str, Any]:
     return {"scene": args.scene, "duration": args.duration, "cpus": os.cpu_count(), "cases": cases}
 
 
+def play_cases(duration: float, scene: str = "scenes/park_city_autopilot.toml") -> dict[str, Any]:
+    """The play-loop cases of ``skeleton bench --play``: :func:`play` for ``duration`` s at
+    1280x720 and 960x540, 3D (chase, ``--render-scale auto``) and 2D view, no ghost."""
+    args = argparse.Namespace(
+        scene=scene,
+        sizes="1280x720,960x540",
+        duration=duration,
+        ghost=None,
+        renderers="gl,2d",
+        camera="chase",
+        render_scale="auto",
+    )
+    return play(args)
+
+
 def _rounded(v: Any) -> Any:
     return round(v, 2) if isinstance(v, float) else v
 

@@ -435,3 +435,27 @@ def test_the_play_benchmark_times_the_play_loop_per_renderer(capsys):
         assert sum(c["slow_causes"].values()) == c["slow_frames"]
         assert "physics" in c["parts_ms_median"] and c["process_cpu_s"] > 0
     assert main(argv[:-1] + ["--renderers", "gl", "--ghost", "missing.npz"]) == 2
+
+
+def test_bench_refuses_a_play_time_that_is_not_positive(capsys):
+    from skeleton_exudyn.cli.main import main
+
+    assert main(["bench", "--no-cases", "--duration", "0.1", "--play", "0"]) == 2
+    assert "--play" in capsys.readouterr().err
+
+
+@pytest.mark.slow  # a 0.1 s descent per backend and four headless plays (~1 min quiet)
+def test_bench_reports_the_play_loop_as_a_case(capsys):
+    from skeleton_exudyn.cli.main import main
+
+    argv = ["bench", "--no-cases", "--duration", "0.1", "--backend", "reference"]
+    assert main([*argv, "--play", "0.3", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    cases = res["play"]["cases"]
+    assert [(c["renderer"], c["size"]) for c in cases] == [
+        ("gl", "1280x720"),
+        ("2d", "1280x720"),
+        ("gl", "960x540"),
+        ("2d", "960x540"),
+    ]
+    assert all(c["frames"] >= 2 and "slow_causes" in c for c in cases)
