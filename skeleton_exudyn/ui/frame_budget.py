@@ -9,8 +9,8 @@ that would miss the budget, instead of after a run of slow pictures.
 
 :class:`ScalePicker` keeps, per scale, an estimate of ``p`` (the median of ``cost - k n``
 over the last pictures at that scale) and estimates ``k`` from how the cost follows the
-triangles at the scale drawn; a scale not drawn lately is estimated from the one drawn,
-in proportion to the pixels. Going down is immediate (to the largest scale predicted
+triangles at the scale drawn; the cost at a scale not drawn lately is the one at the scale
+drawn, in proportion to the pixels. Going down is immediate (to the largest scale predicted
 inside the budget); going up waits ``hold`` pictures after a change and needs a prediction
 below ``up_margin`` of the budget (the next scale up costs up to 1.8 times as much: no
 back and forth).
@@ -64,23 +64,22 @@ class ScalePicker:
         self.predicted_ms = 0.0  # the prediction of the last chosen picture
 
     def _level(self, scale: float) -> float:
-        """Median of the recent pictures' ``cost - k n`` at ``scale``, ms."""
+        """Median of the recent pictures' ``cost - k n`` at ``scale``, ms (the cost
+        without the triangles' part)."""
         r = sorted(c - self.k * n for n, c in self._recent[scale])
         return r[len(r) // 2]
 
-    def p(self, scale: float) -> float | None:
-        """The pixel part of a picture's cost at ``scale``, ms (None: nothing measured)."""
-        if scale not in self._recent or self._n - self._seen[scale] > self.stale:
-            if not self._seen:
-                return None
-            last = max(self._seen, key=self._seen.get)  # the scale drawn last
-            return self._level(last) * (scale / last) ** 2
-        return self._level(scale)
-
     def predict(self, scale: float, triangles: int) -> float | None:
-        """Predicted wall ms of a picture at ``scale`` with ``triangles`` (None: unknown)."""
-        p = self.p(scale)
-        return None if p is None else p + self.k * triangles
+        """Predicted wall ms of a picture at ``scale`` with ``triangles`` (None: nothing
+        measured yet). A scale not drawn lately: the prediction at the scale drawn last,
+        in proportion to the pixels (the whole cost, so a step up is over- rather than
+        under-estimated, whatever ``k`` is)."""
+        if scale in self._recent and self._n - self._seen[scale] <= self.stale:
+            return self._level(scale) + self.k * triangles
+        if not self._seen:
+            return None
+        last = max(self._seen, key=self._seen.get)  # the scale drawn last
+        return (self._level(last) + self.k * triangles) * (scale / last) ** 2
 
     def choose(self, current: float, triangles: int) -> float:
         """The scale of the next picture, drawn at ``current`` so far, with ``triangles``."""

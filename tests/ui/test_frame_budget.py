@@ -73,3 +73,15 @@ def test_one_picture_stretched_by_other_programs_does_not_move_the_scale():
     for _ in range(5):  # a lasting slowdown does
         picker.observe(0.75, 6000, 30.0)
     assert picker.choose(0.75, 6000) == 0.5
+
+
+def test_an_overestimated_slope_does_not_make_more_pixels_look_cheap():
+    picker = ScalePicker(SCALES, budget_ms=12.0, hold=5)
+    picker.k = 2.0e-3  # 5 x the true slope, as a noisy fit might give
+    for _ in range(20):  # steady 10 ms pictures at 3/4 with 10 000 triangles
+        assert picker.choose(0.75, 10000) == 0.75
+        picker.observe(0.75, 10000, 10.0)
+    # the cost without the triangles' part reads -10 ms; scaled by the pixels it would say
+    # scale 1 costs 2 ms. The whole cost scaled says 17.8 ms: stay at 3/4.
+    assert picker.predict(1.0, 10000) > 12.0
+    assert picker.choose(0.75, 10000) == 0.75
