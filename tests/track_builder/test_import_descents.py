@@ -101,6 +101,7 @@ def test_import_writes_spec_and_estimates(record, tmp_path):
     assert [g.kind for g in spec.segments] == ["straight"]
     src = tomllib.loads((tmp_path / "t.toml").read_text())["source"]
     assert src["kind"] == "descents" and src["estimates"] == "t_estimates.csv"
+    assert "not the method's own error" in src["sigma_covers"]
     assert src["files"] == ["run1.csv", "run2.csv"]
     assert (tmp_path / "t_estimates.csv").is_file()
     assert rep["descents"] == 2 and rep["plan_residual_rms"] < 0.01

@@ -141,6 +141,11 @@ def import_descents(
         "plan_sigma_rms_m": rep["plan_sigma_rms"],
         "elevation_sigma_rms_m": rep["elevation_sigma_rms"],
         "speed_sigma_rms_m_s": rep["speed_sigma_rms"],
+        "sigma_covers": (
+            "the sensors' noise and offsets and the runs' differences (spread over the "
+            "descents / sqrt(n)); not the method's own error, the same in every descent "
+            "(the section shape assumed for the tilt, the runners' no-slip bounds)"
+        ),
         "curves": [
             f"C{k + 1}: design_speed {c['design_speed']:.2f} m/s from {c['design_speed_from']}; "
             f"wall_height {c['wall_height']:.2f} m from {c['wall_height_from']}"

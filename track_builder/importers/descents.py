@@ -76,6 +76,13 @@ Method (per descent, then fused)
    height rule 8 of the track rules (no IMU sees the wall above the sled), at least the
    highest point a descent reached plus 0.5 m.
 
+Uncertainty: the sigmas are the spread over the descents over sqrt(n): the sensors' noise
+and offsets and what differs between runs. The method's own error is the same in every
+descent and is not in them: the section shape assumed where the tilt is mapped to a
+place on the wall (where a real section eases, in the clothoids, 0.2-0.4 m), and the
+runners' bounds on the velocity. With 3-5 descents the spread is itself uncertain by
+40-50 %.
+
 What it cannot recover: the wall's height above the highest point a descent reached and
 the inner wall (no sled goes there), where on the flat floor the sled ran (+-0.625 m), the
 line's absolute heading and position (the descents' own frame: the first descent's start
