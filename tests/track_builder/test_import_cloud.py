@@ -12,10 +12,11 @@ import pytest
 from track_builder.centerline import CenterLine
 from track_builder.errors import TrackSpecError
 from track_builder.importers.cloud import import_cloud
+from track_builder.importers.cloudframes import frames_csv_text
 from track_builder.importers.cloudread import iter_chunks, read_sample
 from track_builder.importers.cloudtruth import sample_cloud
 from track_builder.importers.truth import line_errors, surface_errors
-from track_builder.spec import SectionSource, load_spec
+from track_builder.spec import SectionSource, load_spec, read_marked_points
 from track_builder.track import build_track, load_track, resolve_track_path
 
 
@@ -116,9 +117,7 @@ def test_parametric_curve_keeps_the_parametric_section(banked):
 
 
 def test_frames_csv_reads_back_to_the_same_marked_points(tmp_path):
-    from track_builder.importers.cloudframes import frames_csv_text
     from track_builder.sections import normalize_marked
-    from track_builder.spec import read_marked_points
 
     truth = load_spec(resolve_track_path("park_city")).segments[1].section.points
     marked = np.stack([normalize_marked(p) for p in truth])
@@ -129,13 +128,11 @@ def test_frames_csv_reads_back_to_the_same_marked_points(tmp_path):
     assert np.max(np.abs(got - marked)) < 1e-4  # 0.1 mm pixels
 
 
-@pytest.fixture(scope="module")
-def marked_curve(tmp_path_factory):
+def _marked_curve_track(d):
     """A short track whose curve has Park City curve 1's marked frames (a wide bowl, not
-    the parametric family), scanned with the cloud noise model, imported."""
+    the parametric family)."""
     import shutil
 
-    d = tmp_path_factory.mktemp("frames")
     shutil.copy(resolve_track_path("park_city").with_name("park_city_curve1.csv"), d)
     (d / "mc.toml").write_text(
         '[track]\nname = "mc"\nstart_station = 5.0\n\n'
@@ -146,12 +143,52 @@ def marked_curve(tmp_path_factory):
         '[[segment]]\nkind = "straight"\nlength = 25.0\n\n'
         "[elevation]\ntable = [[0.0, 100.0], [90.0, 91.0]]\n"
     )
-    truth = load_track(d / "mc.toml", progress=False)
+    return load_track(d / "mc.toml", progress=False)
+
+
+def test_frames_fit_recovers_a_marked_frame_wall(tmp_path):
+    # the fit alone, on the true line: noisy points of the curve (the cloud noise model),
+    # from the parametric start to the wide bowl of the marked frames
+    from track_builder.importers.cloudframes import fit_curve_frames
+    from track_builder.importers.cloudsection import SurfaceIndex
+
+    truth = _marked_curve_track(tmp_path)
+    pts = np.concatenate(list(iter_chunks(sample_cloud(truth, tmp_path / "c.las", 40_000))))
+    spec = truth.spec
+    segs = list(spec.segments)
+    segs[1] = dataclasses.replace(segs[1], section=SectionSource(), wall_height=2.3)
+    start = dataclasses.replace(spec, segments=tuple(segs))
+    fr, rms_f, rms_p, n = fit_curve_frames(start, truth.centerline, 1, pts)
+    assert n > 1000 and rms_f < 0.02 < 0.04 < rms_p, (rms_f, rms_p)
+    (tmp_path / "f.csv").write_text(frames_csv_text(fr))
+    segs[1] = dataclasses.replace(
+        segs[1],
+        wall_height=None,
+        section=SectionSource(
+            "csv",
+            "f.csv",
+            (1, 2, 3, 4),
+            np.stack(list(read_marked_points(tmp_path / "f.csv").values())),
+        ),
+    )
+    fitted = build_track(dataclasses.replace(spec, segments=tuple(segs)))
+    g = truth.grid
+    ks = np.nonzero(g.segment == 1)[0][::5]
+    d, _ = SurfaceIndex(fitted).distance(g.points[ks].reshape(-1, 3))
+    assert np.sqrt(np.mean(d**2)) < 0.01, np.sqrt(np.mean(d**2))  # true surface to fitted
+
+
+@pytest.fixture(scope="module")
+def marked_curve(tmp_path_factory):
+    """The marked-frame curve scanned with the cloud noise model and imported."""
+    d = tmp_path_factory.mktemp("frames")
+    truth = _marked_curve_track(d)
     cloud = sample_cloud(truth, d / "mc.las", 90_000, seed=5)
     rep = import_cloud(cloud, d / "mc_rec.toml", progress=False)
     return truth, load_spec(d / "mc_rec.toml"), rep, d
 
 
+@pytest.mark.slow
 def test_marked_frame_curve_sections_within_2cm(marked_curve):
     truth, rec, rep, d = marked_curve
     assert rec.segments[1].section.kind == "csv"

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.sparse import csr_matrix
 from scipy.spatial import cKDTree
 
 from ..assembly import CURVE_SECTIONS
@@ -176,7 +177,9 @@ def fit_curve_frames(
             gv = np.einsum("vc,fvcp->fvp", un, js[:, wall]) * wf[q][:, None, None]
             gv = np.where((d2 < 0.5)[None, :, None], gv, 0.0)
             rows.append(w_probe * np.concatenate(list(gv), axis=1))
-        return np.concatenate(rows, axis=0)
+        # as a sparse matrix: lsmr's products then skip the threaded BLAS, which costs far
+        # more than it gains on a (n, 92) matrix when the cores are busy
+        return csr_matrix(np.concatenate(rows, axis=0))
 
     x = np.tile(_free(base), n_frames)
     # a box for the free numbers only (control points of a fitted Bezier lie off the curve)
