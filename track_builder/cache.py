@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import open_input, read_json, write_atomic
+from .files import named_in, open_input, read_json, write_atomic
 from .grid import SectionGrid
 
 _ARRAYS = ("s", "w", "points", "u", "segment")
@@ -169,6 +169,9 @@ def store_entry(spec_hash: str, grid: SectionGrid, yz: np.ndarray, meta: dict) -
             if not (final / "meta.json").exists():
                 raise
             shutil.rmtree(tmp, ignore_errors=True)  # built concurrently by someone else
+    except OSError as e:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise named_in(e, final, tmp) from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

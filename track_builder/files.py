@@ -254,6 +254,23 @@ def named(e: OSError, path: Path) -> OSError:
     return e
 
 
+def named_in(e: OSError, out: str | Path, tmp: str | Path) -> OSError:
+    """The OS error ``e`` of writing into the staging folder ``tmp`` of ``out`` naming what
+    it was writing under ``out`` (``tmp/x.png`` -> ``out/x.png``), or ``out`` itself when the
+    error names no file (a full disk inside a library's write)."""
+    if e.strerror is None:
+        return e
+    if e.filename is None:
+        e.filename, e.filename2 = str(out), None
+        return e
+    try:
+        rel = Path(os.fsdecode(e.filename)).relative_to(tmp)
+    except ValueError:
+        return e
+    e.filename, e.filename2 = str(Path(out) / rel), None
+    return e
+
+
 def commit(tmp: Path, path: Path, *, replace: bool) -> None:
     """Move the finished temporary file ``tmp`` onto ``path``. Without ``replace`` the
     target must not exist (hard link, which fails on an existing name; OutputExistsError);

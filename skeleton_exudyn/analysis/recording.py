@@ -41,7 +41,13 @@ import numpy as np
 from skeleton_exudyn.core.errors import SceneError
 from skeleton_exudyn.core.params import G
 from skeleton_exudyn.core.sensors import CHANNELS, SensorMapping, default_mapping
-from track_builder.files import check_folder_target, make_temp_dir, open_input, publish_dir
+from track_builder.files import (
+    check_folder_target,
+    make_temp_dir,
+    named_in,
+    open_input,
+    publish_dir,
+)
 
 NUMERIC = ("time", "ax", "ay", "az", "gx", "gy", "gz", *CHANNELS)
 MAX_RECORDING_BYTES = 256 << 20
@@ -345,6 +351,8 @@ def report_recording(
         draw_comparison(summary, series, tmp / "real_vs_sim.png")
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
         publish_dir(tmp, out, ["real_vs_sim.png", "summary.json"], replace=replace)
+    except OSError as e:
+        raise named_in(e, out, tmp) from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     summary["out"] = str(out)

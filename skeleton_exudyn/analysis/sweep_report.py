@@ -36,7 +36,7 @@ from skeleton_exudyn.analysis.report import publish
 from skeleton_exudyn.studies.sensitivity import sensitivity
 from skeleton_exudyn.studies.sweep_file import SweepError
 from skeleton_exudyn.studies.sweep_store import read_sweep_meta
-from track_builder.files import check_folder_target, make_temp_dir, open_input
+from track_builder.files import check_folder_target, make_temp_dir, named_in, open_input
 
 
 def read_sweep(folder: str | Path) -> tuple[Any, dict[str, Any]]:
@@ -223,6 +223,8 @@ def sweep_report(
             save(fig, "failures_by_curve.png")
 
         publish(tmp, out, figures, summary, replace=replace)
+    except OSError as e:
+        raise named_in(e, out, tmp) from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return summary

@@ -198,3 +198,17 @@ def test_expect_type_names_file_and_field() -> None:
     with pytest.raises(InputFileError, match="expected a number, got True"):
         files.expect_type("f.json", "n", True, (int, float), "a number")
     assert files.expect_type("f.json", "n", 3, (int, float), "a number") == 3
+
+
+def test_an_error_in_a_staging_folder_names_the_output(tmp_path) -> None:
+    import errno
+
+    from track_builder.files import named_in
+
+    out, tmp = tmp_path / "rep", tmp_path / ".rep.1234.tmp"
+    e = named_in(OSError(errno.ENOSPC, "No space", str(tmp / "a.png")), out, tmp)
+    assert e.filename == str(out / "a.png")
+    e = named_in(OSError(errno.ENOSPC, "No space"), out, tmp)  # a library's write: no name
+    assert e.filename == str(out)
+    elsewhere = str(tmp_path / "other.txt")
+    assert named_in(OSError(errno.EACCES, "denied", elsewhere), out, tmp).filename == elsewhere

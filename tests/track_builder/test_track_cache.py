@@ -117,3 +117,21 @@ def test_listing_an_entry_with_a_fifo_for_its_metadata_does_not_hang(entry: Path
     worker.join(10.0)
     assert not worker.is_alive(), "cache.list_entries() blocked on a FIFO"
     assert [(e.path, e.name) for e in listed] == [(entry, "?")]
+
+
+def test_a_full_disk_while_storing_names_the_entry_and_leaves_nothing(
+    tmp_path, monkeypatch
+) -> None:
+    import errno
+
+    monkeypatch.setenv("SKELETON_CACHE", str(tmp_path / "cache"))
+
+    def full(*args, **kwargs):  # what zipfile raises on ENOSPC: no file name in the error
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(cache.np, "savez", full)
+    with pytest.raises(OSError) as err:
+        load_track(TRACK, progress=False)
+    root = tmp_path / "cache" / "tracks"
+    assert err.value.errno == errno.ENOSPC and str(err.value.filename).startswith(str(root))
+    assert list(root.iterdir()) == []

@@ -29,7 +29,7 @@ from skeleton_exudyn.analysis.report.summary import (
 )
 from skeleton_exudyn.core.errors import SkeletonError
 from skeleton_exudyn.run.runlog import RunLog
-from track_builder.files import check_folder_target, make_temp_dir, publish_dir
+from track_builder.files import check_folder_target, make_temp_dir, named_in, publish_dir
 
 
 def won_lost_summary(run: RunLog, ghost: RunLog, track: Any = None) -> dict[str, Any] | None:
@@ -130,6 +130,8 @@ def build_report(
         if bar is not None:
             bar.close()
         publish(tmp, out, files, summary, replace=replace)
+    except OSError as e:
+        raise named_in(e, out, tmp) from None
     finally:
         if bar is not None:
             bar.close()  # also when interrupted: no half-drawn bar before the last line
