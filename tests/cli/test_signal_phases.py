@@ -31,11 +31,18 @@ def _start(args: list[str], cwd: Path, cache: Path) -> subprocess.Popen:
 
 
 def _when(cond: Callable[[], bool], proc: subprocess.Popen, timeout: float = 120.0) -> None:
-    """Wait until ``cond()`` holds while the process runs (the phase is demonstrably on)."""
+    """Wait until ``cond()`` holds while the process runs, then freeze the process (SIGSTOP)
+    and check ``cond()`` again: the signal that :func:`_stopped` sends is then delivered in
+    the phase however slow or loaded the machine is (a short phase, e.g. the store of a
+    track build, can otherwise end between the check and the signal)."""
     deadline = time.time() + timeout
     while time.time() < deadline:
         if cond():
-            return
+            proc.send_signal(signal.SIGSTOP)
+            _wait_stopped(proc)
+            if cond():
+                return
+            proc.send_signal(signal.SIGCONT)  # passed the phase meanwhile: not this time
         if proc.poll() is not None:
             raise AssertionError(f"ended before the phase: {proc.stderr.read().decode()}")
         time.sleep(0.02)
@@ -43,8 +50,23 @@ def _when(cond: Callable[[], bool], proc: subprocess.Popen, timeout: float = 120
     raise AssertionError("the phase never started")
 
 
+def _wait_stopped(proc: subprocess.Popen) -> None:
+    """Until the kernel reports the process stopped (state T in /proc/PID/stat)."""
+    for _ in range(500):
+        try:
+            state = Path(f"/proc/{proc.pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except (OSError, IndexError):
+            return
+        if state in ("T", "t"):
+            return
+        time.sleep(0.01)
+
+
 def _stopped(proc: subprocess.Popen, sig: int = signal.SIGTERM) -> str:
-    proc.send_signal(sig)
+    """Send ``sig`` to the process :func:`_when` froze in its phase, let it go on, and check
+    how it ended: exit code 130, no traceback, ``skeleton: interrupted`` as the last line."""
+    proc.send_signal(sig)  # pending while the process is stopped
+    proc.send_signal(signal.SIGCONT)
     _, err = proc.communicate(timeout=120)
     text = err.decode()
     assert proc.returncode == 130, text
