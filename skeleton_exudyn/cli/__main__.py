@@ -2,6 +2,6 @@
 
 import sys
 
-from skeleton_exudyn.cli.main import main
+from skeleton_exudyn.cli import run
 
-sys.exit(main())
+sys.exit(run())

@@ -1,0 +1,59 @@
+"""Stop signals at the ends of the ``skeleton`` process (:mod:`skeleton_exudyn.cli.startup`):
+while the command line loads and after the command, one line and exit code 130."""
+
+from __future__ import annotations
+
+import importlib
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from skeleton_exudyn.cli import startup
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP])
+def test_a_signal_while_the_command_line_loads_is_one_line_and_130(sig: int) -> None:
+    # the guard is what the process runs under until the command line is loaded: a signal
+    # sent then (here: by the process itself, right after the guard) ends it at once
+    code = (
+        "import os, signal\n"
+        "from skeleton_exudyn.cli import startup\n"
+        "startup.guard()\n"
+        f"os.kill(os.getpid(), {int(sig)})\n"
+        "import time; time.sleep(30)\n"
+        "print('not reached')\n"
+    )
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60
+    )
+    assert proc.returncode == 130
+    assert proc.stdout == ""
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert lines == [f"skeleton: interrupted ({signal.Signals(sig).name})"]
+
+
+def test_the_command_runs_with_python_s_own_ctrl_c_and_the_exit_is_guarded(monkeypatch) -> None:
+    seen = {}
+
+    def command(argv):
+        seen["sigint"] = signal.getsignal(signal.SIGINT)
+        seen["argv"] = argv
+        return 0
+
+    monkeypatch.setattr(importlib.import_module("skeleton_exudyn.cli.main"), "main", command)
+    before = {s: signal.getsignal(s) for s in startup._GUARDED}
+    try:
+        assert startup.run(["x"]) == 0
+        after = {s: signal.getsignal(s) for s in startup._GUARDED}
+    finally:
+        for s, h in before.items():
+            signal.signal(s, h)
+    assert seen == {"sigint": signal.default_int_handler, "argv": ["x"]}
+    assert set(after.values()) == {startup._stop_now}
