@@ -120,6 +120,13 @@ class TelemetryOutlet:
         self.costs: list[float] = []  # s per record, the first MAX_COSTS (for the median)
         self._next = -math.inf
         if self.kind == "udp":
+            # resolved once: a name that does not resolve is a bad --telemetry (exit 2), not
+            # a silent drop of every record with a name lookup per send
+            try:
+                host = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)[0][4][0]
+            except (OSError, UnicodeError) as e:
+                why = getattr(e, "strerror", None) or str(e)
+                raise ValueError(f"--telemetry {url}: cannot resolve the host ({why})") from None
             self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self.sock.setblocking(False)
             self.addr = (host, port)

@@ -218,3 +218,13 @@ def test_an_assisted_sensor_input_shows_the_stream_health_live():
         assert "knee_left" in assisted.name
     finally:
         rx.close()
+
+
+def test_a_telemetry_host_that_does_not_resolve_is_refused_before_the_run() -> None:
+    from skeleton_exudyn.ui.telemetry_out import TelemetryOutlet
+
+    with pytest.raises(ValueError, match=r"udp://nohost\.invalid:9870: cannot resolve the host"):
+        TelemetryOutlet("udp://nohost.invalid:9870")
+    out = TelemetryOutlet("udp://localhost:9870")  # a name that resolves: the address, once
+    assert out.addr == ("127.0.0.1", 9870)
+    out.sock.close()
