@@ -108,6 +108,7 @@ _FO = "skeleton_exudyn.model.forces"
 _SF = "track_builder.surface"
 _SA = "skeleton_exudyn.model.surface_access"
 _RK = "skeleton_exudyn.solvers.reference_kernels"
+_AK = "skeleton_exudyn.solvers.alpha_kernels"
 _WAIT = 600.0  # s, at most, for a kernel the other process compiles; then compile it here
 
 
@@ -122,8 +123,8 @@ def _plan(backend: str, contact: str, autopilot: bool) -> tuple[list, list]:
     it), the kinematics below the surface query, the evaluation and the per-step record;
     this process, after the track, the force laws (which need no surface), the kernels
     called from Python and the entry points that link the evaluation (Exudyn's user
-    functions; the reference solver's evaluation and step, its constraints going to the
-    background).
+    functions; for the reference solver its algebra, then its step, while the background
+    compiles its constraints and evaluation).
 
     The argument types are those a run passes: ``SledModel.compiled.arguments`` (the
     surface's five arrays, the packed mesh's two, the work buffer; every array C-contiguous
@@ -179,15 +180,20 @@ def _plan(backend: str, contact: str, autopilot: bool) -> tuple[list, list]:
                 (_EP, "exudyn_constraint_jacobian_nb", (*args, q8, q8), evaluation),
             ]
     elif backend == "reference":
-        # its kernels take (surface, packed mesh, work) and link evaluate_nb
+        # its kernels take (surface, packed mesh, work); the constraints and the evaluation
+        # link evaluate_nb (the background's), the algebra links nothing of the model
         ref = (nt.Tuple(sarr), nt.Tuple((f1, i1)), f1)
-        linked = ((_EP, "evaluate_nb"),)
-        evaluate_args = (*ref, f1, f1, f1, f1, f2, f1, f2, f2, f1, f2)
-        # the constraints after the evaluation they link, before the record
         background.insert(-1, (_RK, "sled_constraints_nb", (*ref, b, f1, f1, f2), ()))
+        evaluate_args = (*ref, f1, f1, f1, f1, f2, f1, f2, f2, f1, f2)
+        background.append((_RK, "sled_evaluate_nb", evaluate_args, ()))
+        linked = (_RK, "sled_constraints_nb"), (_RK, "sled_evaluate_nb")
         here += [
-            (_RK, "sled_evaluate_nb", evaluate_args, linked),
-            (_RK, "sled_step_nb", (*ref, *(f1,) * 8), ((_RK, "sled_constraints_nb"),)),
+            (_AK, "old_layout", (i8, i8), ()),
+            (_AK, "solve_nb", (f2, f1, f1), ()),
+            (_AK, "residual_nb", (f1, f2, f1, f2, f1, f2, f1, f1, f1, f1, f2, f2, f1), ()),
+            (_AK, "matrix_nb", (f1, *(f2,) * 7), ()),
+            (_AK, "store_old_nb", (f1, f2, f1, f2, f1, f2, f1, f1, f1), ()),
+            (_RK, "sled_step_nb", (*ref, *(f1,) * 8), linked),
         ]
     return background, here
 
