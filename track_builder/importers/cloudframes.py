@@ -111,6 +111,12 @@ def fit_curve_frames(
             pq = np.column_stack([y[m], z[m]])
             probes.append((q, cKDTree(pq), pq))
     w_probe = np.sqrt(len(k) / max(len(probes) * len(wall), 1))
+    # neighbouring frames alike: the end frames weigh little in the blended sections (the
+    # clothoids ease to the standard section), so the data alone leave them loose; a
+    # 10 cm difference in every free number costs as much as all points 1 cm further off
+    n_reg = 23 * (n_frames - 1)
+    w_reg = 0.1 * np.sqrt(len(k) / max(n_reg, 1))
+    reg_jac = w_reg * (np.eye(n_reg, 23 * n_frames) - np.eye(n_reg, 23 * n_frames, 23))
     u = np.clip((s - a) / seg.length, 0.0, 1.0)
     blend = smoothstep(np.abs(line.curvature(s)) * seg.radius)  # (S,) curve share
     wf = bernstein_matrix(n_frames - 1, u) * blend[:, None]  # (S, F) weight of each frame
@@ -154,6 +160,7 @@ def fit_curve_frames(
             d2, nn = tr.query(yz[q, wall])
             feet.append((q, nn, d2))
             parts.append(w_probe * np.minimum(d2, 0.5))
+        parts.append(w_reg * (x[:-23] - x[23:]))
         state.update(x=x.copy(), yz=yz, foot=(i1, t1, n1), probes=feet)
         return np.concatenate(parts)
 
@@ -177,6 +184,7 @@ def fit_curve_frames(
             gv = np.einsum("vc,fvcp->fvp", un, js[:, wall]) * wf[q][:, None, None]
             gv = np.where((d2 < 0.5)[None, :, None], gv, 0.0)
             rows.append(w_probe * np.concatenate(list(gv), axis=1))
+        rows.append(reg_jac)
         # as a sparse matrix: lsmr's products then skip the threaded BLAS, which costs far
         # more than it gains on a (n, 92) matrix when the cores are busy
         return csr_matrix(np.concatenate(rows, axis=0))
