@@ -57,6 +57,9 @@ stepping, logging; NaN where the run result does not report it), ``run_wall_time
 whole run on its worker (set-up, loop, final log), ``started_at`` when it started there
 (Unix time, s), ``worker`` the worker's address."""
 
+LOCK_NAME = ".sweep.lock"
+"""The advisory lock a sweep holds on its results folder while it writes."""
+
 RERUN_REASONS = ("interrupted", "worker_lost")
 """Rows with these stop reasons are not kept: a resumed sweep runs them again."""
 
@@ -94,6 +97,53 @@ class ResultStore:
         """Rows of this sweep already in the folder (to skip). A folder holding runs or rows
         that are not this sweep's is refused (SweepError), never rewritten: judged from
         sweep.json and from the results tables themselves (sweep.json may be gone)."""
+        self._lock_folder()
+        try:
+            return self._existing()
+        except BaseException:
+            self._unlock_folder(remove=self._lock_created)
+            raise
+
+    def _lock_folder(self) -> None:
+        """Hold the folder's ``.sweep.lock`` (flock) while this sweep writes into it: a
+        second sweep into the same folder at the same time is refused (SweepError, exit 2),
+        never run beside it (both would run every run and replace each other's tables)."""
+        import fcntl
+
+        self.out.mkdir(parents=True, exist_ok=True)
+        path = self.out / LOCK_NAME
+        self._lock_created = not os.path.lexists(path)
+        flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+        fd = os.open(path, flags, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise SweepError(
+                str(self.out),
+                "<folder>",
+                "a results folder no other sweep is writing",
+                "another skeleton sweep (or band) is writing into it now; wait for it or "
+                "choose another --out",
+            ) from None
+        self._lock = os.fdopen(fd, "r+b")  # released when the store is closed or collected
+
+    def _unlock_folder(self, remove: bool = False) -> None:
+        """Give the lock up; ``remove``: also the lock file (a refused folder keeps none this
+        sweep created; a finished sweep's stays, so that two waiting writers never lock two
+        different files of one name)."""
+        lock = getattr(self, "_lock", None)
+        if lock is None:
+            return
+        if remove:
+            try:
+                os.unlink(self.out / LOCK_NAME)
+            except OSError:
+                pass
+        lock.close()
+        self._lock = None
+
+    def _existing(self) -> dict[str, dict]:
         meta = self.out / "sweep.json"
         table = self.out / "results.parquet"
         old = read_sweep_meta(meta) if os.path.lexists(meta) else None
@@ -142,9 +192,13 @@ class ResultStore:
         return df.to_dict("records")
 
     def finish(self, timing: dict[str, float]) -> None:
-        """Add the wall times of this pass to sweep.json (one entry per pass over the folder)."""
-        self.doc.setdefault("timing", []).append(timing)
-        _atomic_text(self.out / "sweep.json", json.dumps(self.doc, indent=1, default=str))
+        """Add the wall times of this pass to sweep.json (one entry per pass over the folder)
+        and give the folder's lock up."""
+        try:
+            self.doc.setdefault("timing", []).append(timing)
+            _atomic_text(self.out / "sweep.json", json.dumps(self.doc, indent=1, default=str))
+        finally:
+            self._unlock_folder()
 
     def write(self, rows: dict[str, dict], force: bool = False) -> None:
         now = time.perf_counter()

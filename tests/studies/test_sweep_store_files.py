@@ -103,3 +103,22 @@ def test_sweep_json_that_is_not_json_or_a_fifo(tmp_path: Path) -> None:
     os.mkfifo(tmp_path / "sweep.json")
     with pytest.raises(SweepError, match="regular sweep.json file"):
         _store(tmp_path, ["a" * 16]).existing()
+
+
+def test_a_second_sweep_into_a_folder_being_written_is_refused(tmp_path: Path) -> None:
+    ids = ["a" * 16, "b" * 16]
+    first = _store(tmp_path, ids)
+    assert first.existing() == {}
+    with pytest.raises(SweepError, match=r"another skeleton sweep .* is writing into it now"):
+        _store(tmp_path, ids).existing()  # the same sweep at the same time: refused too
+    first.finish({})  # the first one ended
+    assert _store(tmp_path, ids).existing() == {}
+
+
+def test_a_refused_folder_keeps_no_lock_file(tmp_path: Path) -> None:
+    _filled(tmp_path, 3)
+    (tmp_path / ".sweep.lock").unlink()  # as a folder written before the lock existed
+    before = sorted(p.name for p in tmp_path.iterdir())
+    with pytest.raises(SweepError, match="run_id"):
+        _store(tmp_path, ["c" * 16]).existing()
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
