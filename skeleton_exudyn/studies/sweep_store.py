@@ -122,9 +122,8 @@ class ResultStore:
             raise SweepError(
                 str(self.out),
                 "<folder>",
-                "a results folder no other sweep is writing",
-                "another skeleton sweep (or band) is writing into it now; wait for it or "
-                "choose another --out",
+                "a results folder no other sweep or band is writing (wait, or another --out)",
+                "one writing into it now",
             ) from None
         self._lock = os.fdopen(fd, "r+b")  # released when the store is closed or collected
 

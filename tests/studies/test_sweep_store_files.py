@@ -109,7 +109,8 @@ def test_a_second_sweep_into_a_folder_being_written_is_refused(tmp_path: Path) -
     ids = ["a" * 16, "b" * 16]
     first = _store(tmp_path, ids)
     assert first.existing() == {}
-    with pytest.raises(SweepError, match=r"another skeleton sweep .* is writing into it now"):
+    busy = r"no other sweep or band is writing.*one writing into it now"
+    with pytest.raises(SweepError, match=busy):
         _store(tmp_path, ids).existing()  # the same sweep at the same time: refused too
     first.finish({})  # the first one ended
     assert _store(tmp_path, ids).existing() == {}
