@@ -62,9 +62,15 @@ def sweep_client(workers: int | None = None, scheduler: str | None = None) -> It
     n = workers or os.cpu_count() or 1
     # a task whose worker dies is tried once more elsewhere, then reported (KilledWorker)
     # and a worker holds only the task it runs, so a dying worker takes no queued task with it
+    # glibc's default heap on the workers, not Dask's MALLOC_TRIM_THRESHOLD_: a geometry
+    # variant allocates and frees ~0.3 GB of arrays (grid, surface table), and with a trim
+    # threshold set glibc stops raising its mmap threshold, so each variant's arrays are
+    # fresh mmaps whose pages are faulted in and zeroed again (40-descent band: 34.7 s of
+    # system CPU on the cluster against 6.9 s in one process)
     cfg = {
         "distributed.scheduler.allowed-failures": 1,
         "distributed.scheduler.worker-saturation": 1.0,
+        "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
     }
     # a stop signal during the start-up is held until the cluster is up and then closes it:
     # raised inside distributed's start-up it leaves half-started workers, whose atexit

@@ -78,6 +78,15 @@ def test_grid_on_two_processes_against_serial(tmp_path, client):
     pd.testing.assert_frame_equal(_physics(df), _physics(serial), check_exact=True)
 
 
+def test_local_workers_keep_the_default_heap(client):
+    # Dask's MALLOC_TRIM_THRESHOLD_ would make every variant's arrays fresh, page-faulted mmaps
+    import os
+
+    got = client.run(lambda: os.environ.get("MALLOC_TRIM_THRESHOLD_"))
+    assert len(got) == 2 and set(got.values()) == {None}
+    assert set(client.run(lambda: os.environ.get("OPENBLAS_NUM_THREADS")).values()) == {"1"}
+
+
 def test_folder_resume_after_an_interruption_and_tables_agree(tmp_path, client, monkeypatch):
     """Interrupted after 4 runs (Ctrl-C in the driver): those rows are on disk; the same sweep
     into the same folder skips them and runs the other 2; Parquet, CSV and the returned
