@@ -64,7 +64,7 @@ def _wait_stopped(proc: subprocess.Popen) -> None:
 
 def _stopped(proc: subprocess.Popen, sig: int = signal.SIGTERM) -> str:
     """Send ``sig`` to the process :func:`_when` froze in its phase, let it go on, and check
-    how it ended: exit code 130, no traceback, ``skeleton: interrupted`` as the last line."""
+    how it ended: exit code 130, no traceback, one ``skeleton: ... interrupted`` last line."""
     proc.send_signal(sig)  # pending while the process is stopped
     proc.send_signal(signal.SIGCONT)
     _, err = proc.communicate(timeout=120)
@@ -72,7 +72,9 @@ def _stopped(proc: subprocess.Popen, sig: int = signal.SIGTERM) -> str:
     assert proc.returncode == 130, text
     assert "Traceback" not in text
     lines = [ln for ln in text.splitlines() if ln.strip() and "\r" not in ln]
-    assert lines[-1].startswith("skeleton: interrupted"), text
+    # one line: "skeleton: interrupted (SIGTERM)", or the command's own (a sweep: "skeleton:
+    # sweep interrupted; finished rows kept, ...")
+    assert lines[-1].startswith("skeleton: ") and "interrupted" in lines[-1], text
     return text
 
 
@@ -127,15 +129,22 @@ def test_sigterm_during_cluster_start_up_is_one_line(tmp_path: Path) -> None:
     sweep = tmp_path / "sw.toml"
     sweep.write_text('[sweep]\nscene = "base.toml"\n[axes]\n"sled.mu_rear" = [0.01, 0.02]\n')
     proc = _start(["sweep", str(sweep), "--workers", "1", "--out", "o"], tmp_path, cache)
-    _when(lambda: _dask_started(proc), proc)
+    first = tmp_path / "o" / "results.parquet"  # written when the first run is back
+    # a worker process is up and no run is back yet: the cluster is starting (not closing)
+    _when(lambda: _dask_started(proc) and not first.exists(), proc)
     text = _stopped(proc)
     assert "distributed" not in text
 
 
 def _dask_started(proc: subprocess.Popen) -> bool:
-    """True once the process has started a worker process of the cluster (Linux /proc)."""
+    """True once the process has started a worker process of the cluster (Linux /proc; the
+    children of every thread: distributed spawns its workers from its event-loop thread)."""
     try:
-        kids = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
+        kids = [
+            k
+            for task in Path(f"/proc/{proc.pid}/task").iterdir()
+            for k in (task / "children").read_text().split()
+        ]
         return any(b"multiprocessing" in Path(f"/proc/{k}/cmdline").read_bytes() for k in kids)
     except OSError:
         return False
