@@ -73,6 +73,15 @@ def _run(func: Callable[[Any], int], args: Any) -> int:
         how = f" ({e.args[0]})" if isinstance(e, Interrupted) and e.args else ""
         print(f"skeleton: interrupted{how}", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except ImportError as e:
+        # a stop signal inside a compiled module's initialisation (matplotlib's _image while a
+        # report starts) comes out as "ImportError: initialization failed" caused by it
+        stop = e.__cause__ or e.__context__
+        if not isinstance(stop, KeyboardInterrupt):
+            raise
+        how = f" ({stop.args[0]})" if isinstance(stop, Interrupted) and stop.args else ""
+        print(f"skeleton: interrupted{how}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except BrokenPipeError as e:
         if e.filename is not None:  # a named file's pipe, not the output: as any OS error
             report_error(os_error_message(e), type(e).__name__, False)

@@ -57,3 +57,17 @@ def test_the_command_runs_with_python_s_own_ctrl_c_and_the_exit_is_guarded(monke
             signal.signal(s, h)
     assert seen == {"sigint": signal.default_int_handler, "argv": ["x"]}
     assert set(after.values()) == {startup._stop_now}
+
+
+def test_a_signal_inside_a_compiled_module_s_import_is_an_interruption(capsys) -> None:
+    from skeleton_exudyn.cli.errors import EXIT_INTERRUPTED, run_command
+    from skeleton_exudyn.core.signals import Interrupted
+
+    def command(args):
+        try:
+            raise Interrupted(signal.SIGTERM)
+        except Interrupted as e:  # what CPython makes of it inside an extension's init
+            raise ImportError("initialization failed") from e
+
+    assert run_command(command, None) == EXIT_INTERRUPTED
+    assert capsys.readouterr().err == "skeleton: interrupted (SIGTERM)\n"
