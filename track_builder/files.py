@@ -75,7 +75,7 @@ def open_input(
     except FileNotFoundError:
         raise error(where, "<file>", f"an existing {what} file", "no such file") from None
     except IsADirectoryError:
-        raise error(where, "<file>", f"a {what} file", "a folder") from None
+        raise error(where, "<file>", f"{_a(what)} file", "a folder") from None
     except OSError as e:  # permission denied and the like: the OS error, naming the path
         if e.filename is None:
             e.filename = where
@@ -83,14 +83,14 @@ def open_input(
     try:
         st = os.fstat(fd)
         if stat.S_ISDIR(st.st_mode):
-            raise error(where, "<file>", f"a {what} file", "a folder")
+            raise error(where, "<file>", f"{_a(what)} file", "a folder")
         if not stat.S_ISREG(st.st_mode):
             raise error(where, "<file>", f"a regular {what} file", "a FIFO, device or socket")
         if max_bytes is not None and st.st_size > max_bytes:
             raise error(
                 where,
                 "<file>",
-                f"a {what} file of at most {_size_text(max_bytes)}",
+                f"{_a(what)} file of at most {_size_text(max_bytes)}",
                 f"{st.st_size:,} bytes",
             )
         # blocking reads again (O_NONBLOCK only kept the open of a FIFO from hanging)
@@ -99,6 +99,11 @@ def open_input(
     except BaseException:
         os.close(fd)
         raise
+
+
+def _a(what: str) -> str:
+    """``what`` with its indefinite article ("a scene", "an alignment CSV")."""
+    return ("an " if what[:1].lower() in "aeiou" else "a ") + what
 
 
 def _size_text(n: int) -> str:
@@ -115,7 +120,7 @@ def read_input_bytes(
     with open_input(path, what, max_bytes, error) as fh:
         data = fh.read(max_bytes + 1)
     if len(data) > max_bytes:  # grew since the check
-        raise error(str(path), "<file>", f"a {what} file of at most {_size_text(max_bytes)}")
+        raise error(str(path), "<file>", f"{_a(what)} file of at most {_size_text(max_bytes)}")
     return data
 
 

@@ -45,7 +45,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     else:
         raise ValueError(
             "compare takes one scene file (SCENE.toml) or two run logs "
-            f"(RUN_A.npz RUN_B.npz), got {inputs}"
+            f"(RUN_A.npz RUN_B.npz), got {' '.join(map(str, inputs))}"
         )
     if args.json:
         print(json_text(result))

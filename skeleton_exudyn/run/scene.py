@@ -442,8 +442,13 @@ def _sled(where: str, tab: dict[str, Any], athlete: str | None = None) -> SledPa
     try:
         return SledParams.thesis(**values) if preset == "thesis" else SledParams(**values)
     except ValueError as e:
-        fieldname = str(e).split(" ", 1)[0]
-        raise SceneError(where, f"sled.{fieldname}", str(e).split(" ", 1)[1]) from e
+        # SledParams says "NAME must be > 0, got V": name the field, the rule and the value
+        fieldname, _, rest = str(e).partition(" ")
+        rule, _, _ = rest.partition(", got ")
+        if rule.startswith("must be ") and fieldname in values:
+            want = f"a number {rule.removeprefix('must be ')}"
+            raise SceneError(where, f"sled.{fieldname}", want, values[fieldname]) from e
+        raise SceneError(where, f"sled.{fieldname}", rest) from e
 
 
 def _spec(where: str, table: str, make: Callable[..., T], *args: Any, **values: Any) -> T:

@@ -118,6 +118,15 @@ def test_bad_field_is_named(tmp_path: Path, text: str, field: str) -> None:
     assert str(path) in str(info.value) and f"'{field}'" in str(info.value)
 
 
+def test_a_sled_value_out_of_its_range_names_the_rule_and_the_value(tmp_path: Path) -> None:
+    path = write(tmp_path, GOOD.replace("mass = 110.0", "mass = -5.0"))
+    with pytest.raises(SceneError) as info:
+        load_scene(path)
+    assert info.value.field == "sled.mass"
+    assert info.value.expected == "a number > 0" and info.value.got == -5.0
+    assert str(info.value).endswith("field 'sled.mass': expected a number > 0, got -5.0")
+
+
 def test_missing_file_is_refused(tmp_path: Path) -> None:
     with pytest.raises(SceneError, match="<file>"):
         load_scene(tmp_path / "nope.toml")

@@ -212,3 +212,10 @@ def test_an_error_in_a_staging_folder_names_the_output(tmp_path) -> None:
     assert e.filename == str(out)
     elsewhere = str(tmp_path / "other.txt")
     assert named_in(OSError(errno.EACCES, "denied", elsewhere), out, tmp).filename == elsewhere
+
+
+def test_the_article_follows_the_word(tmp_path: Path) -> None:
+    with pytest.raises(InputFileError, match="expected an alignment CSV file, got 'a folder'"):
+        read_input_text(tmp_path, "alignment CSV")
+    with pytest.raises(InputFileError, match="expected a scene file, got 'a folder'"):
+        read_input_text(tmp_path, "scene")
