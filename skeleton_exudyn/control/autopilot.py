@@ -42,24 +42,9 @@ either runner law (``SledParams.runner_law``):
   the command a r_lat / (v toe_max) steers it directly, and the path's own curvature
   kappa_g (in the tangent plane, kappa (n . Z)) by a kappa_g / toe_max, which puts both
   runner ends on the path (zero geometric slip); the feedback only corrects;
-* the body-slip term keeps its tuned gain for runners at least as stiff as the tuned ones:
-  with stiff runners a body slip is a side force held by the runners, the cornering loss
-  itself (scheduled down with the rest it left about 1 degree of body slip in every arc);
-  for softer runners it falls with their authority C n / C_tuned, and the scheduled
-  feedback is never raised above its tuned gain (the toe limit bounds the response there);
-* the curvature of the feed-forward (r_ff and the geometric steer) is that of the target
-  line itself, kappa_c + u*'' (``line_curvature_table``), not the centre line's: in the
-  reversing curves of Albert's Alley the centre line's curvature flips sign over 3 m while
-  the line crossing the floor between the walls turns gradually, and the centre line's
-  flip asked the yaw-rate loop for a reversal the sled cannot follow (full command, the
-  rear skidding at 6 degrees, at each of the Alley's crossings).
-
-The lateral gain k_u = 1.5 (was 0.45, tuned on the thesis law): through the kinematic steer
-the cross-track loop of a stiff-runner sled is u'' = v r_lat, r_lat = (-k_u e - k_v e') /
-k_r, which at 0.45 had a slow pole near k_u / k_v = 0.3 per s (the sled 1-1.5 m off its
-line at curve exits, where the wall shrinks back under it: 30 / 60 per rad with saturation
-1 rolled there at curve 5's exit); at 1.5 its natural frequency is 2.6 rad/s at 30 m/s with
-a damping ratio of 0.9-1.3 at 15-30 m/s (the wall's own restoring force not counted).
+* the body-slip term keeps its tuned gain: with stiff runners a body slip is a side force
+  held by the runners, the cornering loss itself (scheduled down with the rest it left
+  about 1 degree of body slip in every arc).
 
 The command c in [-1, 1] (+ = yaw left) drives both inputs: M_alpha = c M_alpha_max (frame
 twist -> runner steer), M_HS = c M_HS_max (head).
@@ -127,15 +112,14 @@ def _target_nb(s, speed, tab_s, tab_u, speeds, line_s, line_u, use_line):
 
 @njit(cache=True)
 def autopilot_command_nb(
-    rec, quat, vel, omega, gains, tab_s, tab_u, speeds, line_s, line_u, use_line, tab_k, model, out
+    rec, quat, vel, omega, gains, tab_s, tab_u, speeds, line_s, line_u, use_line, curv, model, out
 ):
     """The control law of the module docstring: the command c in [-1, 1].
 
     rec : surface record (20,) of the centre of mass (track_builder.surface OUT_* layout).
     quat (4,), vel (3,) m/s, omega (3,) rad/s in N.  gains (GAIN_ORDER).  tab_s, tab_u,
-    speeds : the TargetTable; line_s, line_u : a user line (use_line).  tab_k (V, K): the
-    target line's own plan curvature (1/m) at the stations tab_s for the speeds
-    (``line_curvature_table``; for a user line every row is that line's).
+    speeds : the TargetTable; line_s, line_u : a user line (use_line).  curv (3, n): knot
+    stations, curvatures (1/m) and (row 2, first two entries) the line's [s0, s_end].
     model : the sled-model terms (MODEL_FIELDS; model[0] = 0: none, the fixed-gain law as
     tuned).
     out : LAST_FIELDS, written.
@@ -160,21 +144,21 @@ def autopilot_command_nb(
     u_star = _target_nb(ahead, speed, tab_s, tab_u, speeds, line_s, line_u, use_line)
     u_here = _target_nb(s, speed, tab_s, tab_u, speeds, line_s, line_u, use_line)
     u_star_dot = (u_star - u_here) / max(look, 1e-6)
-    kappa = _target_nb(ahead, speed, tab_s, tab_k, speeds, line_s, line_u, False)
+    kappa = 0.0
+    if curv[2, 0] <= ahead <= curv[2, 1]:
+        kappa = interp_nb(ahead, curv[0], curv[1])
     r_ff = ff * speed * kappa * n2
     r = omega[0] * n0 + omega[1] * n1 + omega[2] * n2
     lateral = -k_u * (u - u_star) - k_v * (u_dot - u_star_dot)
     cmd = lateral - k_r * (r - r_ff)
     if model[0] > 0.0:
-        kappa_here = _target_nb(s, speed, tab_s, tab_k, speeds, line_s, line_u, False)
-        # the body-slip term keeps its tuned gain for runners at least as stiff as the tuned
-        # ones: under stiff runners body slip is held by side force, which is what the
-        # cornering loss is made of; softer runners need proportionally more slip for the
-        # same side force, so there its gain falls with their authority
-        cmd, authority = _model_terms_nb(
-            cmd, lateral / max(k_r, 1e-9), speed, kappa_here * n2, model
-        )
-        cmd -= k_slip * min(authority, 1.0) * (psi_b - psi_v)
+        kappa_here = 0.0
+        if curv[2, 0] <= s <= curv[2, 1]:
+            kappa_here = interp_nb(s, curv[0], curv[1])
+        # the body-slip term keeps its tuned gain: under stiff runners body slip is held by
+        # side force, which is what the cornering loss is made of
+        cmd = _model_terms_nb(cmd, lateral / max(k_r, 1e-9), speed, kappa_here * n2, model)
+        cmd -= k_slip * (psi_b - psi_v)
     else:
         cmd -= k_slip * (psi_b - psi_v)
     cmd = min(max(cmd, -1.0), 1.0)
@@ -193,18 +177,12 @@ TUNED_CORNERING = 1.5 + 3.5  # 1/rad: front + rear lateral coefficients the gain
 
 @njit(cache=True)
 def _model_terms_nb(cmd, r_lateral, speed, kappa_g, model):
-    """Scheduled feedback plus feed-forward, and the steering authority.
-
-    The feedback command ``cmd`` is scaled by the tuned over the present steering authority
-    (the runners' lateral coefficient at the present speed and the equilibrium load factor
-    n = sqrt(1 + (v^2 kappa / g)^2), times that load factor), but never raised above its
-    tuned gain: for runners softer than the tuned ones the toe limit, not the bandwidth,
-    bounds the response, and the raised gain only drove the command from stop to stop
-    (thesis law at 0.5 / 1 per rad: a yaw limit cycle of +-6 degrees body slip that rolled
-    the sled at curve 4's exit). Added: the steer that puts both runner ends on the path
-    (zero slip at a kappa_g, kappa_g the path's curvature in the tangent plane, 1/m) and the
-    kinematic steer of the yaw rate r_lateral (rad/s) the lateral terms ask for.
-    Returns (command, authority C n / C_tuned)."""
+    """Scheduled feedback plus feed-forward: the feedback command ``cmd`` scaled by the
+    tuned over the present steering authority (the runners' lateral coefficient at the
+    present speed and the equilibrium load factor sqrt(1 + (v^2 kappa / g)^2), times that
+    load factor), plus the steer that puts both runner ends on the path (zero slip at
+    a kappa_g, kappa_g the path's curvature in the tangent plane, 1/m) and the kinematic
+    steer of the yaw rate r_lateral (rad/s) the lateral terms ask for."""
     g = model[7]
     load = np.sqrt(1.0 + (speed * speed * kappa_g / g) ** 2)
     cs = model[2]
@@ -216,9 +194,7 @@ def _model_terms_nb(cmd, r_lateral, speed, kappa_g, model):
     # stiffness (it sets how fast that rate is reached); so the yaw rate the lateral terms
     # ask for, r_lateral (rad/s), is steered by a r_lateral / (v toe_max) directly and the
     # scheduled feedback only corrects
-    authority = cs * load / model[1]
-    kinematic = model[6] * (kappa_g + r_lateral / max(speed, 0.5))
-    return cmd / max(authority, 1.0) + kinematic, authority
+    return cmd * model[1] / (cs * load) + model[6] * (kappa_g + r_lateral / max(speed, 0.5))
 
 
 def model_terms(params: SledParams) -> np.ndarray:
@@ -228,15 +204,12 @@ def model_terms(params: SledParams) -> np.ndarray:
     out = np.zeros(len(MODEL_FIELDS))
     thesis = params.runner_law == "thesis"
     toe_max = params.toe_per_alpha * params.m_alpha_max / max(params.frame_stiffness, 1e-9)
-    front, rear = (
-        (params.cs_front, params.cs_rear)
-        if thesis
-        else (params.blade_cs_front, params.blade_cs_rear)
-    )
     out[:] = (
         1.0,
         TUNED_CORNERING,
-        front + rear,
+        (params.cs_front + params.cs_rear)
+        if thesis
+        else (params.blade_cs_front + params.blade_cs_rear),
         0.0 if thesis else params.lateral_load_exponent,
         0.0 if thesis else params.lateral_speed_exponent,
         params.law_speed_ref,
@@ -256,8 +229,7 @@ def same_point_nb(a, b) -> bool:
 class AutopilotGains:
     """Gains of the control law (SI; the command c is dimensionless in [-1, 1]).
 
-    k_u : command per m of lateral error (its value: module docstring).
-    k_v : command per m/s of lateral-rate error.
+    k_u : command per m of lateral error.  k_v : command per m/s of lateral-rate error.
     k_r : command per rad/s of yaw-rate error about the feedforward.
     k_slip : command per rad of body slip (body axis against the direction of travel).
     lookahead : s, how far ahead the target line and the curvature are read.
@@ -270,7 +242,7 @@ class AutopilotGains:
     alone, 1 = the autopilot alone; ``skeleton play --assist`` overrides it).
     """
 
-    k_u: float = 1.5
+    k_u: float = 0.45
     k_v: float = 1.5
     k_r: float = 6.5
     k_slip: float = 9.0
@@ -309,18 +281,19 @@ class Autopilot:
         )
         g = self.gains
         self._gains = np.array([getattr(g, k) for k in GAIN_ORDER], dtype=float)
-        speeds = TargetTable.SPEEDS
         if self.table is not None:
-            self._tab = (self.table.s, np.ascontiguousarray(self.table.u), speeds)
+            self._tab = (self.table.s, np.ascontiguousarray(self.table.u), TargetTable.SPEEDS)
             self._line = (np.zeros(2), np.zeros(2), False)
-            rows = self.table.u
         else:
+            empty = np.zeros(2)
+            self._tab = (empty, np.zeros((2, 2)), np.array([0.0, 1.0]))
             ls, lu = (np.ascontiguousarray(a, dtype=float) for a in line)
             self._line = (ls, lu, True)
-            grid = np.asarray(track.grid.s, dtype=float)
-            self._tab = (grid, np.zeros((len(speeds), len(grid))), speeds)
-            rows = np.tile(np.interp(grid, ls, lu), (len(speeds), 1))
-        self._kappa = line_curvature_table(track, self._tab[0], rows, self.gains.smoothing)
+        cl = track.centerline
+        ks, kk = cl.curvature_knots()
+        self._curv = np.zeros((3, len(ks)))
+        self._curv[0], self._curv[1] = ks, kk
+        self._curv[2, :2] = cl.s0, cl.s_end
         self._model = model_terms(params)
         self._rec = np.zeros(20)
         self._out = np.zeros(len(LAST_FIELDS))
@@ -374,7 +347,7 @@ class Autopilot:
             ls,
             lu,
             use_line,
-            self._kappa,
+            self._curv,
             self._model,
             self._out,
         )
@@ -414,35 +387,6 @@ def parse_options(
         else:
             raise SceneError(where, fld, "one of " + ", ".join(sorted(known | {"line"})))
     return gains, line
-
-
-def line_curvature_table(
-    track, s: np.ndarray, u: np.ndarray, smoothing: float, speeds: np.ndarray | None = None
-) -> np.ndarray:
-    """Plan curvature (1/m) of the lines u (V, K) (m, + left, at the stations s, one row per
-    speed of ``speeds``, default TargetTable.SPEEDS) to first order in the offset:
-    kappa_c(s) + u''(s), kappa_c the centre line's curvature (zero off the line).
-
-    The yaw rate and runner steer of a sled on its target line are those of the line, not of
-    the centre line: where the track reverses (Albert's Alley: curve after curve with 3 m
-    of straight between them) the centre line's curvature jumps from +1/R to -1/R, while the
-    line crossing the floor from one wall to the next turns gradually. u'' is a central
-    second difference over half the line's smoothing window (0.5 v smoothing, at least 1 m),
-    which also smooths the kinks the window's ends leave in the averaged line.
-    """
-    speeds = TargetTable.SPEEDS if speeds is None else np.asarray(speeds, dtype=float)
-    cl = track.centerline
-    ks, kk = cl.curvature_knots()
-    inside = (s >= cl.s0) & (s <= cl.s_end)
-    kappa_c = np.where(inside, np.interp(s, ks, kk), 0.0)
-    u = np.asarray(u, dtype=float)
-    out = np.empty_like(u)
-    for j, v in enumerate(speeds):
-        h = max(0.5 * v * smoothing, 1.0)
-        up = np.interp(s + h, s, u[j])
-        um = np.interp(s - h, s, u[j])
-        out[j] = kappa_c + (up - 2.0 * u[j] + um) / (h * h)
-    return np.ascontiguousarray(out)
 
 
 class TargetTable:

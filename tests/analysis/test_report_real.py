@@ -100,6 +100,5 @@ def test_g_load_matches_the_normal_forces_on_a_banked_curve(tmp_path):
     assert np.median(np.abs(err[on_ice])) < 1e-3
     # on the 1 m bowl of the outer wall the two runners' tangent planes are tilted about
     # +-10 degrees from body z', so about sin(10 deg) of the cornering force shows up along z'
-    # (0.082 with the autopilot that climbs the wall earlier, 0.076 before)
-    assert np.percentile(np.abs(err[on_ice]), 90) < 0.09
+    assert np.percentile(np.abs(err[on_ice]), 90) < 0.08
     assert tm.g_load_normal(log["t"], log["vel"], log["quat"]).max() > 1.2  # it does corner

@@ -76,8 +76,7 @@ def test_banked_curve_budget(backend, tmp_path):
     _check_balance(r, log)
     secs = r["energy_budget_sections"]
     assert "C1" in secs and "S0-1" in secs
-    # the autopilot's line climbs the wall before the curve, so the approach carries a part
-    assert secs["C1"]["cornering_slip"] > secs["S0-1"]["cornering_slip"] > 0.0
+    assert secs["C1"]["cornering_slip"] > 3.0 * secs["S0-1"]["cornering_slip"]
     lost = r["energy_time_lost"]
     assert lost["drag"] > lost["runner_friction"] > 0.0
 
