@@ -56,7 +56,8 @@ def cmd_import(args: argparse.Namespace) -> int:
     rep["peak_memory_mb"] = _peak_mb()
     lines = [
         f"imported {args.kind} {args.input[0]} -> {args.out}: {rep['length']:.1f} m, "
-        f"{rep['curves']} curves from {rep['points']} points in {rep['seconds']:.1f} s "
+        f"{rep['curves']} curve{'' if rep['curves'] == 1 else 's'} from {rep['points']} points "
+        f"in {rep['seconds']:.1f} s "
         f"(peak memory {rep['peak_memory_mb']:.0f} MB)",
         f"  plan residual {rep['plan_residual_rms'] * 100:.1f} cm RMS "
         f"(max {rep['plan_residual_max'] * 100:.1f}), elevation "
@@ -172,5 +173,6 @@ def cmd_example(args: argparse.Namespace) -> int:
         f"--finish {spec.finish_station:g} --preview {out / (spec_out.stem + '.png')}"
     )
     d = {"track": name, "kind": args.kind, "data": str(data), "noise": noise, "command": cmd}
-    _emit(args, d, [f"{args.kind} of {name} (noise {noise}) -> {data}", f"  import: {cmd}"])
+    said = ", ".join(f"{k}={v}" for k, v in noise.items())
+    _emit(args, d, [f"{args.kind} of {name} (noise: {said}) -> {data}", f"  import: {cmd}"])
     return 0
