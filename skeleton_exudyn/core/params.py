@@ -55,6 +55,15 @@ ATHLETE_PRESETS: dict[str, dict[str, float]] = {
 }
 
 
+class SledParamError(ValueError):
+    """A sled parameter outside its range: ``name``, the ``rule`` it must meet ("> 0",
+    "in [0, 1]") and the ``value`` given; the message reads "NAME must be RULE, got VALUE"."""
+
+    def __init__(self, name: str, rule: str, value: object) -> None:
+        self.name, self.rule, self.value = name, rule, value
+        super().__init__(f"{name} must be {rule}, got {value!r}")
+
+
 @dataclass(frozen=True)
 class SledParams:
     """Athlete + sled as one rigid body with four runner contacts.
@@ -145,9 +154,7 @@ class SledParams:
 
     def __post_init__(self) -> None:
         if self.runner_law not in RUNNER_LAWS:
-            raise ValueError(
-                f"runner_law must be one of {', '.join(RUNNER_LAWS)}, got {self.runner_law!r}"
-            )
+            raise SledParamError("runner_law", f"one of {', '.join(RUNNER_LAWS)}", self.runner_law)
         positive = (
             "mass",
             "height",
@@ -187,23 +194,23 @@ class SledParams:
         for name in positive:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be > 0, got {v!r}")
+                raise SledParamError(name, "> 0", v)
         for name in nonneg:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be >= 0, got {v!r}")
+                raise SledParamError(name, ">= 0", v)
         if self.toe_from_input > 1.0:
-            raise ValueError(f"toe_from_input must be in [0, 1], got {self.toe_from_input!r}")
+            raise SledParamError("toe_from_input", "in [0, 1]", self.toe_from_input)
         if not np.isfinite(self.air_z_ref):
-            raise ValueError(f"air_z_ref must be finite, got {self.air_z_ref!r}")
+            raise SledParamError("air_z_ref", "finite", self.air_z_ref)
         for name in LAW_EXPONENTS:
             v = getattr(self, name)
             if not (np.isfinite(v) and abs(v) <= 1.0):
-                raise ValueError(f"{name} must be in [-1, 1], got {v!r}")
+                raise SledParamError(name, "in [-1, 1]", v)
         if not np.isfinite(self.bumper_z):
-            raise ValueError(f"bumper_z must be finite, got {self.bumper_z!r}")
+            raise SledParamError("bumper_z", "finite", self.bumper_z)
         if self.frontal_area is not None and not self.frontal_area > 0:
-            raise ValueError(f"frontal_area must be > 0, got {self.frontal_area!r}")
+            raise SledParamError("frontal_area", "> 0", self.frontal_area)
 
     @classmethod
     def thesis(cls, **overrides: float) -> SledParams:

@@ -48,7 +48,7 @@ from skeleton_exudyn.control.autopilot import AutopilotGains, parse_options
 from skeleton_exudyn.core.controller import DeviceConfig
 from skeleton_exudyn.core.environment import Environment
 from skeleton_exudyn.core.errors import SceneError
-from skeleton_exudyn.core.params import ATHLETE_PRESETS, RUNNER_LAWS, SledParams
+from skeleton_exudyn.core.params import ATHLETE_PRESETS, RUNNER_LAWS, SledParamError, SledParams
 from skeleton_exudyn.core.sensors import SensorConfig
 from skeleton_exudyn.core.specs import (
     REFERENCE_OPTIONS,
@@ -441,13 +441,11 @@ def _sled(where: str, tab: dict[str, Any], athlete: str | None = None) -> SledPa
         values[k] = _number(where, f"sled.{k}", v)
     try:
         return SledParams.thesis(**values) if preset == "thesis" else SledParams(**values)
-    except ValueError as e:
-        # SledParams says "NAME must be > 0, got V": name the field, the rule and the value
+    except SledParamError as e:
+        want = e.rule if e.name == "runner_law" else f"a number {e.rule}"
+        raise SceneError(where, f"sled.{e.name}", want, e.value) from e
+    except ValueError as e:  # a rule between fields: its text says which
         fieldname, _, rest = str(e).partition(" ")
-        rule, _, _ = rest.partition(", got ")
-        if rule.startswith("must be ") and fieldname in values:
-            want = f"a number {rule.removeprefix('must be ')}"
-            raise SceneError(where, f"sled.{fieldname}", want, values[fieldname]) from e
         raise SceneError(where, f"sled.{fieldname}", rest) from e
 
 
