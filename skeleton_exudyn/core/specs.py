@@ -45,6 +45,7 @@ REFERENCE_OPTIONS: dict[str, tuple[str, ...] | None] = {
     "reference_max_iterations": None,
     "reference_floor_tol": None,
     "reference_position_tol": None,
+    "reference_event_substeps": None,
 }
 # and of the Exudyn backend, for code only (no scene field): a numerical force Jacobian
 # instead of the analytic one (true or false)
@@ -183,7 +184,7 @@ def _reference_options(f: Fields, extra: dict[str, Any]) -> dict[str, Any]:
         choices = REFERENCE_OPTIONS[k]
         if choices is not None:
             out[k] = f.choice(k, v, choices)
-        elif k == "reference_max_iterations":
+        elif k in ("reference_max_iterations", "reference_event_substeps"):
             out[k] = f.integer(k, v, 1)
         else:
             out[k] = f.positive(k, v)

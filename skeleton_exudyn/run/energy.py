@@ -58,6 +58,7 @@ DISSIPATIVE = tuple(c for c in POWER_CHANNELS if c != "input")
 # per-step key names, made once
 _POWER_KEYS = tuple((c, f"power_{c}") for c in POWER_CHANNELS)
 _ENERGY_KEYS = tuple((c, f"energy_{c}") for c in POWER_CHANNELS)
+_WORK_KEYS = tuple((c, f"work_{c}") for c in POWER_CHANNELS)
 # the channels that add up to the dissipated total (no double counting of front/rear)
 TOTAL_KEYS = (
     "drag",
@@ -89,11 +90,20 @@ class EnergyLedger:
         ``energy`` (J) and these diagnostics; ``input_start`` is the input power (W) of this
         step's moments at the step's start state (the logged one there belongs to the
         previous step's moments). Returns the log columns ``energy_<channel>`` and
-        ``energy_numerical`` (cumulative, J)."""
+        ``energy_numerical`` (cumulative, J).
+
+        A step the stepper took as substeps (the reference backend's event refinement)
+        carries each channel's work over the step, ``work_<channel>`` (J, its quadrature over
+        the substeps): used instead of the trapezoid over the step's ends, and taken out of
+        ``extra`` (the cumulative columns hold it)."""
         now = self._powers(extra)
-        self._last["input"] = input_start
-        for c in POWER_CHANNELS:
-            self.total[c] += 0.5 * dt * (self._last[c] + now[c])
+        if _WORK_KEYS[0][1] in extra:
+            for c, key in _WORK_KEYS:
+                self.total[c] += float(extra.pop(key))
+        else:
+            self._last["input"] = input_start
+            for c in POWER_CHANNELS:
+                self.total[c] += 0.5 * dt * (self._last[c] + now[c])
         self._last = now
         total = self.total
         out = {key: total[c] for c, key in _ENERGY_KEYS}

@@ -36,6 +36,11 @@ solve. The gaps' convective terms ``(C_q x_dot)_q x_dot`` are the central differ
 over the step's own displacement, ``+- dt x_dot``: second order in dt, and continuous across
 the curvature jumps (see ``reference_kernels._gap_convective``).
 
+Event refinement (:class:`~.reference.ReferenceStepper`): with compliant contacts a step in
+which a contact opens or closes, and the steps of one contact period after a touchdown, are
+taken as substeps of dt / 8 (:meth:`SledAlpha.set_step` between any two steps: the step-n
+terms of 3.19 do not depend on h); the integrator itself is unchanged.
+
 Accuracy: the algorithmic accelerations of generalized-alpha lag the true ones,
 ``x_ddot_{n+1} ~ x_ddot(t_{n+1} + (alpha_m - alpha_f) dt)`` (one whole step at rho_inf = 0).
 3.19 multiplies them with ``M_{n+1}`` and ``M_n``, so when M depends on the configuration

@@ -15,6 +15,7 @@ import numpy as np
 from skeleton_exudyn.core.errors import SolverFailure
 from skeleton_exudyn.core.params import G
 from skeleton_exudyn.core.stepping import SledState, StepDiagnostics
+from skeleton_exudyn.model.layout import N_BODY, N_BS, N_SC, POWER_CHANNELS, Bs, Sc, Wk
 from skeleton_exudyn.model.rigidbody import N_COORDS
 from skeleton_exudyn.model.sled import SledModel
 from skeleton_exudyn.model.start import initial_state
@@ -40,6 +41,19 @@ from skeleton_exudyn.solvers.alpha_kernels import (
     Rep,
 )
 from skeleton_exudyn.solvers.base import SledStepperBase
+
+# substeps of a step in which a contact opens or closes (compliant contact; see
+# ReferenceStepper.step); 1 turns the refinement off
+EVENT_SUBSTEPS = 8
+# the model's query starts, put back when a step is taken again: the runner ends' and body
+# points' (s, w), the centre of mass's, the body points' last query
+_QUERY_STATE = (
+    slice(Wk.WARM, Wk.WARM + 2 * (4 + N_BODY)),
+    slice(Wk.CM_WARM, Wk.CM_WARM + 2),
+    slice(Wk.BREF, Wk.BREF + 4 * N_BODY),
+)
+# a refined step's diagnostics key -> the power it integrates
+_POWER_KEYS = {f"work_{c}": f"power_{c}" for c in POWER_CHANNELS}
 
 # ----------------------------------------------------------------------------- the sled
 
@@ -128,6 +142,23 @@ class SledAlpha(GeneralizedAlpha):
         self._hist = np.zeros(self.max_iterations + 1)
         self._report = np.zeros(N_REPORT)
 
+    def set_step(self, dt: float) -> None:
+        """Step size of the following steps, s (the Newmark expansions' h; the step-n terms
+        of 3.19 do not depend on it, so the step size may change between any two steps)."""
+        self.dt = float(dt)
+        self._prm_a[Alg.H] = self.dt
+
+    def snapshot(self) -> tuple:
+        """The integrator's state (t, x, x_dot, x_ddot, lambda, step-n terms), copies."""
+        old = self._old.copy()
+        return self.t, self.x.copy(), self.xd.copy(), self.xdd.copy(), self.lam.copy(), old
+
+    def restore(self, snap: tuple) -> None:
+        """Back to a :meth:`snapshot`."""
+        self.t, x, xd, xdd, lam, old = snap
+        self.x, self.xd, self.xdd, self.lam = x.copy(), xd.copy(), xdd.copy(), lam.copy()
+        self._old[:] = old
+
     def step(self) -> tuple[StepReport, None]:
         """Advance by dt; raise :class:`SolverFailure` when Newton does not converge."""
         dae: SledDAE = self.model
@@ -180,8 +211,9 @@ class ReferenceStepper(SledStepperBase):
     mesh : triangle mesh for the centroid mode.  finish_station : m (the run loop stops).
     The thesis's tolerance 1e-12 and k_max = 20 are used; ``solver.extra`` may set
     ``reference_tol``, ``reference_max_iterations``, ``reference_floor_tol``,
-    ``reference_position_tol`` and ``reference_weighting`` ("thesis" or "consistent", see
-    :class:`GeneralizedAlpha`).
+    ``reference_position_tol``, ``reference_weighting`` ("thesis" or "consistent", see
+    :class:`GeneralizedAlpha`) and ``reference_event_substeps`` (the event refinement's
+    substeps, EVENT_SUBSTEPS; 1 turns it off; see :meth:`step`).
     """
 
     backend = "reference"
@@ -199,6 +231,16 @@ class ReferenceStepper(SledStepperBase):
             weighting=str(extra.get("reference_weighting", "thesis")),
             floor_tol=float(extra.get("reference_floor_tol", FLOOR_TOLERANCE)),
         )
+        self.event_substeps = int(extra.get("reference_event_substeps", EVENT_SUBSTEPS))
+        # bilateral gaps stay closed: no touchdowns to refine
+        self._refine = self.event_substeps > 1 and not self.dae.bilateral
+        work = self.model.compiled.work
+        self._runner_gap = work[Wk.S : Wk.S + 4 * N_SC].reshape(4, N_SC)[:, Sc.DIST]
+        self._body_gap = work[Wk.BS : Wk.BS + N_BODY * N_BS].reshape(N_BODY, N_BS)[:, Bs.DIST]
+        self._contacts = np.zeros(4 + N_BODY, dtype=bool)
+        self._hold_steps = int(np.ceil(self.contact_period() / self.dt - 1e-9))
+        self._hold = 0  # steps still to refine after the last touchdown
+        self.refined_steps = 0  # steps taken again as substeps
         self._ready = False
 
     def reset(self) -> tuple[SledState, StepDiagnostics]:
@@ -213,31 +255,132 @@ class ReferenceStepper(SledStepperBase):
             self.integrator.initialize(0.0, q0, qd0, guess)
         except SolverFailure as exc:
             raise SolverFailure(f"initial accelerations: {exc}", 0.0, self.start.station) from exc
+        self._contacts = self._contact_state()
+        self.refined_steps = self._hold = 0
         self._ready = True
         self.last_report = StepReport(0, 0.0, 0)
         return self._finish(self.last_report, 0.0)
 
     def step(self, m_alpha: float, m_hs: float) -> tuple[SledState, StepDiagnostics]:
-        """Advance by dt with M_alpha (N m, on alpha) and M_HS (N m, about body z')."""
+        """Advance by dt with M_alpha (N m, on alpha) and M_HS (N m, about body z').
+
+        Event refinement (compliant contact, ``event_substeps`` > 1): a step in which a
+        runner end or body point touches down or lifts off (the sign of its gap differs
+        between the step's ends), or whose Newton iteration fails, is taken again from its
+        start as ``event_substeps`` steps of dt / event_substeps (:meth:`_refined_step`), and
+        so are the steps of one contact period (:meth:`contact_period`) after a touchdown,
+        while the contact's oscillation is not resolved by dt either (at dt = 0.01 a period
+        is 6 steps: generalized-alpha's damping at omega dt ~ 1 takes energy from it, the
+        landing step's error gives energy back). Log rows stay at dt; a step without events
+        is the plain step, bit for bit. Why: at dt = 0.01 each unresolved landing of the
+        main descent left ~30 J that no force did (1.5 % of the dissipated energy over ~58
+        landings, second order in dt); refined, the same descent closes to 0.2 %.
+        """
         if not self._ready:
             raise RuntimeError("call reset() before step()")
-        self.dae.set_inputs(*self._check_inputs(m_alpha, m_hs, self.integrator.t))
+        ma, mh = self._check_inputs(m_alpha, m_hs, self.integrator.t)
+        self.dae.set_inputs(ma, mh)
         t0 = time.perf_counter()
+        snap = self._save() if self._refine else None
+        work = None
         try:
-            report, _ = self.integrator.step()
+            if snap is not None and self._hold > 0:
+                # within a contact period after a touchdown: the contact's oscillation
+                # needs the small step as much as the touchdown itself
+                event, self._hold = True, self._hold - 1
+            else:
+                try:
+                    report, _ = self.integrator.step()
+                    event = snap is not None and not np.array_equal(
+                        self._contact_state(), self._contacts
+                    )
+                except SolverFailure:
+                    if snap is None:
+                        raise
+                    event = True
+            if event:
+                report, work = self._refined_step(snap, ma, mh)
+            if snap is not None:
+                contacts = self._contact_state()
+                if np.any(contacts & ~self._contacts):  # a touchdown in this step
+                    self._hold = self._hold_steps
+                self._contacts = contacts
         except SolverFailure as exc:
             s = self.model.last_station()
             raise SolverFailure(str(exc).split(": ", 1)[-1], exc.t, s) from exc
         wall = time.perf_counter() - t0
         self.last_report = report
-        return self._finish(report, wall)
+        return self._finish(report, wall, work)
+
+    # -- event refinement ---------------------------------------------------------------
+    def contact_period(self) -> float:
+        """Period of a runner end's (or body point's) contact oscillation, s: 2 pi sqrt(m / 4 k)
+        with a quarter of the sled's mass on the softer of the runner and body contacts."""
+        k = self.solver.contact_stiffness
+        if self.params.bumper_stiffness > 0.0:
+            k = min(k, self.params.bumper_stiffness)
+        return 2.0 * np.pi * np.sqrt(0.25 * self.params.mass / k)
+
+    def _contact_state(self) -> np.ndarray:
+        """(8,) bool: runner ends, then body points, in contact (gap < 0) at the model's
+        last evaluation (after a step: its end state)."""
+        return np.concatenate((self._runner_gap < 0.0, self._body_gap < 0.0))
+
+    def _save(self) -> tuple:
+        """Integrator state and the model's query starts at the step's start."""
+        work = self.model.compiled.work
+        return self.integrator.snapshot(), [work[sl].copy() for sl in _QUERY_STATE]
+
+    def _refined_step(self, snap: tuple, ma: float, mh: float) -> tuple[StepReport, dict]:
+        """The step again from its start as ``event_substeps`` equal substeps.
+
+        Returns the combined report and the work of every power channel over the step
+        (``work_<channel>``, J: the trapezoidal rule over the substeps' end powers, which
+        the run's energy ledger uses instead of its trapezoid over the whole step; the
+        powers change within the step where a contact opens or closes).
+        """
+        integ, model = self.integrator, self.model
+        istate, query = snap
+        integ.restore(istate)
+        work_buf = model.compiled.work
+        for sl, saved in zip(_QUERY_STATE, query, strict=True):
+            work_buf[sl] = saved
+        model.invalidate()
+        t_end = istate[0] + self.dt
+        n = self.event_substeps
+        h = self.dt / n
+        p0 = model.power_channels(integ.x, integ.xd, ma, mh)
+        work = dict.fromkeys(_POWER_KEYS, 0.0)
+        iterations = fd = 0
+        res, at_floor = 0.0, False
+        integ.set_step(h)
+        try:
+            for _ in range(n):
+                rep, _ = integ.step()
+                p1 = model.power_channels(integ.x, integ.xd, ma, mh)
+                for key, pkey in _POWER_KEYS.items():
+                    work[key] += 0.5 * h * (p0[pkey] + p1[pkey])
+                p0 = p1
+                iterations += rep.iterations
+                fd += rep.fd_jacobians
+                res, at_floor = max(res, rep.residual), at_floor or rep.at_floor
+        finally:
+            integ.set_step(self.dt)
+            self.dae.set_inputs(ma, mh)
+        integ.t = t_end  # the step's end on the scene's time grid, not a sum of substeps
+        self.refined_steps += 1
+        work["substeps"] = float(n)
+        return StepReport(iterations, res, rep.projections, at_floor, fd), work
 
     @property
     def _t(self) -> float:
         return self.integrator.t
 
-    def _finish(self, report: StepReport, wall: float) -> tuple[SledState, StepDiagnostics]:
-        """State and diagnostics at the integrator's state (the base's record and stop rules)."""
+    def _finish(
+        self, report: StepReport, wall: float, work: dict[str, float] | None = None
+    ) -> tuple[SledState, StepDiagnostics]:
+        """State and diagnostics at the integrator's state (the base's record and stop rules);
+        ``work``: a refined step's channel work and substeps (:meth:`_refined_step`)."""
         it = self.integrator
         normal = self.dae.normal_forces(it.lam) if self.dae.bilateral else None
         self.model.set_inputs(self.dae.m_alpha, self.dae.m_hs, normal)
@@ -248,6 +391,8 @@ class ReferenceStepper(SledStepperBase):
             "fd_jacobians": float(report.fd_jacobians),
             "ep_lambda": float(it.lam[-1]),
         }
+        if work:
+            extra.update(work)
         return self._finish_step(
             it.t,
             np.ascontiguousarray(it.x),

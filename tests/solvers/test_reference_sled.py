@@ -124,9 +124,19 @@ CURVE_ENTRY = StartSpec(station=40.0, speed=20.0)  # 20 m before the clothoid in
 
 @pytest.mark.parametrize("weighting", ["thesis", "consistent"])
 def test_banked_curve_roll_agrees_with_exudyn(banked, weighting):
-    """Unsteered entry into the R = 25 m helix: the sled rolls up the outer wall."""
+    """Unsteered entry into the R = 25 m helix: the sled rolls up the outer wall.
+
+    The same algorithm on both backends: the reference's event refinement off (with it the
+    reference is closer to the converged path than Exudyn at dt = 0.01, see
+    ``test_reference_events``)."""
     ref = run(
-        ReferenceStepper, banked, "compliant", 2.5, start=CURVE_ENTRY, reference_weighting=weighting
+        ReferenceStepper,
+        banked,
+        "compliant",
+        2.5,
+        start=CURVE_ENTRY,
+        reference_weighting=weighting,
+        reference_event_substeps=1,
     )
     exu = run(ExudynStepper, banked, "compliant", 2.5, start=CURVE_ENTRY)
     assert np.degrees(np.abs(ref["roll"]).max()) > 30.0  # up on the wall
