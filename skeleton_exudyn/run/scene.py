@@ -21,7 +21,8 @@ expected. Layout (every table and key optional except ``scene.track``)::
     [solver]  backend, dt, rho_inf, contact, surface, contact_stiffness, contact_damping,
               friction_lambda, newton_tol, newton, max_iterations; for the reference also
               reference_weighting ("thesis" | "consistent"), reference_tol,
-              reference_max_iterations, reference_floor_tol, reference_position_tol
+              reference_max_iterations, reference_floor_tol, reference_position_tol,
+              reference_event_substeps (integer >= 1, 1 = no event refinement)
     [inputs]  mode = "script" | "autopilot" | "none"; m_alpha, m_hs = [[t, N m], ...] (sorted);
               clip (bool, clip to the sled's limits); [inputs.autopilot] gains and line
               (see :func:`skeleton_exudyn.control.autopilot.parse_options`). Shorthand for the

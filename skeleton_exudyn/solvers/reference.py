@@ -269,12 +269,12 @@ class ReferenceStepper(SledStepperBase):
         between the step's ends), or whose Newton iteration fails, is taken again from its
         start as ``event_substeps`` steps of dt / event_substeps (:meth:`_refined_step`), and
         so are the steps of one contact period (:meth:`contact_period`) after a touchdown,
-        while the contact's oscillation is not resolved by dt either (at dt = 0.01 a period
-        is 6 steps: generalized-alpha's damping at omega dt ~ 1 takes energy from it, the
-        landing step's error gives energy back). Log rows stay at dt; a step without events
-        is the plain step, bit for bit. Why: at dt = 0.01 each unresolved landing of the
-        main descent left ~30 J that no force did (1.5 % of the dissipated energy over ~58
-        landings, second order in dt); refined, the same descent closes to 0.2 %.
+        while dt does not resolve the contact's oscillation either (the main descent's sled:
+        6.4 steps of 0.01 s a period; with the touchdown steps alone refined, the steps
+        after them left -541 J over the descent). Log rows stay at dt; a step without
+        events is the plain step, bit for bit. Why: at dt = 0.01 each unresolved landing of
+        the main descent left ~30 J that no force did (+637 J, 1.5 % of the dissipated
+        energy, second order in dt); refined, the same descent closes to 0.2 %.
         """
         if not self._ready:
             raise RuntimeError("call reset() before step()")

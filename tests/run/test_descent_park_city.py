@@ -66,11 +66,13 @@ def test_first_four_curves_without_a_stop_and_energy_bounds(scene, track, tmp_pa
     assert r["contacts"]["tension_steps"] == 0
 
 
-# measured on the blade-law main descent (calibrated drag, top speed 37 m/s): the reference
-# backend's energy balance closes to 1.5 % at dt = 0.01 s (0.64 of 42.4 kJ; Exudyn 0.5 %), and
-# its cornering slip / contact damping differ from Exudyn's by 4 / 11 %: known, open
-BLADE_REFERENCE_BUDGET = pytest.mark.xfail(
-    strict=True, reason="reference energy budget off by 1.5 % under the blade law at dt 0.01"
+# measured on the blade-law main descent (calibrated drag, top speed 37 m/s) at dt = 0.01 s:
+# with its event refinement the reference backend's energy balance closes to 0.2 % (Exudyn
+# 0.5 %), but the two backends' descents part by 0.12 s at the finish (against Exudyn's own
+# descent at dt = 0.0025 the reference is 0.04 s early, Exudyn 0.08 s late: each backend's
+# discretisation at the landings) and cornering slip differs by 3 %: known, open
+BLADE_REFERENCE_AGREEMENT = pytest.mark.xfail(
+    strict=True, reason="the backends' descents part by 0.12 s at dt 0.01 under the blade law"
 )
 
 
@@ -79,7 +81,7 @@ BLADE_REFERENCE_BUDGET = pytest.mark.xfail(
     "backend, dt",
     [
         ("exudyn", 0.01),
-        pytest.param("reference", 0.01, marks=BLADE_REFERENCE_BUDGET),
+        ("reference", 0.01),
         ("exudyn", 0.001),
     ],
 )
@@ -99,7 +101,7 @@ def test_whole_track(scene, track, tmp_path, backend: str, dt: float):
 
 
 @pytest.mark.slow
-@BLADE_REFERENCE_BUDGET
+@BLADE_REFERENCE_AGREEMENT
 def test_both_backends_agree_on_the_whole_descent(scene, track, tmp_path):
     """Exudyn and the reference solver on the full autopilot descent at dt = 0.01 s: finish
     times within 0.05 s, centres of mass within 0.5 m at every common instant, energy
