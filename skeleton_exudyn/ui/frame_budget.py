@@ -9,11 +9,16 @@ that would miss the budget, instead of after a run of slow pictures.
 
 :class:`ScalePicker` keeps, per scale, an estimate of ``p`` (the median of ``cost - k n``
 over the last pictures at that scale) and estimates ``k`` from how the cost follows the
-triangles at the scale drawn; the cost at a scale not drawn lately is the one at the scale
-drawn, in proportion to the pixels. Going down is immediate (to the largest scale predicted
-inside the budget); going up waits ``hold`` pictures after a change and needs a prediction
-below ``up_margin`` of the budget (the next scale up costs up to 1.8 times as much: no
-back and forth).
+triangles at the scale drawn. The cost at a scale not drawn lately comes from the scale
+drawn: when the pictures say which part of their cost is the pixels' (the wait for the
+rasteriser and the read-back: ``pixel_ms``), that part in proportion to the pixels and the
+rest as it is; otherwise the whole cost in proportion to the pixels (that overestimates a
+step up by the scale-free part: the vertex work, the upload, the scale to the window and
+the blit; it kept a 1280x720 window at scale 0.5 at idle). Going down is immediate (to the
+largest scale predicted inside the budget); going up waits ``hold`` pictures after a change
+and needs a prediction below ``up_margin`` of the budget (no back and forth; the prediction
+of an unseen scale still overestimates, as the rasteriser's per-triangle work is scaled with
+the pixels).
 """
 
 from __future__ import annotations
@@ -43,7 +48,7 @@ class ScalePicker:
         scales: Sequence[float] = (1.0, 0.75, 0.5),
         budget_ms: float = 12.0,
         *,
-        up_margin: float = 0.7,
+        up_margin: float = 0.85,
         hold: int = 30,
         window: int = 9,
         stale: int = 300,
@@ -54,8 +59,8 @@ class ScalePicker:
         self.budget_ms, self.up_margin, self.hold = budget_ms, up_margin, hold
         self.window, self.stale = window, stale
         self.k = K_PRIOR_MS
-        # (triangles, cost ms) of the last pictures per scale
-        self._recent: dict[float, deque[tuple[float, float]]] = {}
+        # (triangles, cost ms, pixels' part of it ms or None) of the last pictures per scale
+        self._recent: dict[float, deque[tuple[float, float, float | None]]] = {}
         self._seen: dict[float, int] = {}  # picture count when each scale was last drawn
         self._n = 0  # pictures observed
         self._since_change = 0
@@ -66,20 +71,25 @@ class ScalePicker:
     def _level(self, scale: float) -> float:
         """Median of the recent pictures' ``cost - k n`` at ``scale``, ms (the cost
         without the triangles' part)."""
-        r = sorted(c - self.k * n for n, c in self._recent[scale])
-        return r[len(r) // 2]
+        return _median([c - self.k * n for n, c, _ in self._recent[scale]])
 
     def predict(self, scale: float, triangles: int) -> float | None:
         """Predicted wall ms of a picture at ``scale`` with ``triangles`` (None: nothing
         measured yet). A scale not drawn lately: the prediction at the scale drawn last,
-        in proportion to the pixels (the whole cost, so a step up is over- rather than
-        under-estimated, whatever ``k`` is)."""
+        in proportion to the pixels: its pixels' part when the pictures said it (the rest
+        kept), else the whole cost (a step up is over- rather than under-estimated,
+        whatever ``k`` is)."""
         if scale in self._recent and self._n - self._seen[scale] <= self.stale:
             return self._level(scale) + self.k * triangles
         if not self._seen:
             return None
         last = max(self._seen, key=self._seen.get)  # the scale drawn last
-        return (self._level(last) + self.k * triangles) * (scale / last) ** 2
+        ratio = (scale / last) ** 2
+        recent = self._recent[last]
+        if any(px is None for _, _, px in recent):
+            return (self._level(last) + self.k * triangles) * ratio
+        rest = _median([c - px - self.k * n for n, c, px in recent]) + self.k * triangles
+        return max(rest, 0.0) + _median([px for _, _, px in recent]) * ratio
 
     def choose(self, current: float, triangles: int) -> float:
         """The scale of the next picture, drawn at ``current`` so far, with ``triangles``."""
@@ -103,14 +113,19 @@ class ScalePicker:
         self.predicted_ms = float(self.predict(pick, triangles))
         return pick
 
-    def observe(self, scale: float, triangles: int, cost_ms: float) -> None:
-        """A picture at ``scale`` with ``triangles`` took ``cost_ms`` wall ms."""
+    def observe(
+        self, scale: float, triangles: int, cost_ms: float, pixel_ms: float | None = None
+    ) -> None:
+        """A picture at ``scale`` with ``triangles`` took ``cost_ms`` wall ms, ``pixel_ms``
+        of them growing with its pixels (None: not known)."""
+        if pixel_ms is not None and not 0.0 <= pixel_ms <= cost_ms:
+            raise ValueError(f"pixel_ms must be within 0..cost_ms, got {pixel_ms} of {cost_ms}")
         self._n += 1
         self._since_change += 1
         n, c = float(triangles), float(cost_ms)
         if scale not in self._recent or self._n - 1 - self._seen[scale] > self.stale:
             self._recent[scale] = deque(maxlen=self.window)
-        self._recent[scale].append((n, c))
+        self._recent[scale].append((n, c, None if pixel_ms is None else float(pixel_ms)))
         self._seen[scale] = self._n
         if self._mom is None or self._mom[4] != scale:
             self._mom = (n, c, 0.0, 0.0, scale)
@@ -124,3 +139,9 @@ class ScalePicker:
         self._mom = (mn, mc, vn, cnc, scale)
         if vn > 300.0**2:  # the triangles vary enough to see the slope
             self.k = min(max(cnc / vn, 0.0), K_MAX_MS)
+
+
+def _median(values: list[float]) -> float:
+    """The median of ``values`` (the upper one of the two middle values)."""
+    r = sorted(values)
+    return r[len(r) // 2]

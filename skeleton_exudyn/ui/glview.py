@@ -123,7 +123,8 @@ out float v_light;
 out float v_spec;
 out float v_fog;
 void main() {
-    // lighting per vertex (Gouraud): the fragments only pick the material
+    // lighting per vertex (Gouraud): the fragments only pick the material. Powers as
+    // products (llvmpipe's pow is an exp2 and a log2 polynomial per vertex)
     vec3 n = normalize(in_nrm);
     vec3 V = eye - in_pos;
     float d = length(V);
@@ -133,20 +134,27 @@ void main() {
     float fill = max(dot(n, -sun), 0.0);  // light the sky and the snow throw back
     v_light = 0.60 + 0.16 * (0.5 + 0.5 * n.z) + 0.32 * diff + 0.10 * fill;
     vec3 H = normalize(sun + V);
-    float fres = pow(1.0 - max(dot(n, V), 0.0), 5.0);
-    v_spec = 0.45 * pow(max(dot(n, H), 0.0), 60.0) + 0.25 * fres;
-    v_fog = 0.85 * pow(clamp(d / fog_dist, 0.0, 1.0), 1.6);
+    float g = 1.0 - max(dot(n, V), 0.0);
+    float g2 = g * g;
+    float h = max(dot(n, H), 0.0);
+    h *= h; h *= h; h *= h; h *= h; h *= h; h *= h;  // ^64: the sun's glint
+    v_spec = 0.45 * h + 0.25 * g2 * g2 * g;  // and Schlick's Fresnel, ^5
+    float f = clamp(d / fog_dist, 0.0, 1.0);
+    v_fog = 0.85 * f * sqrt(f);
     v_s = in_s; v_w = in_w;
     gl_Position = mvp * vec4(in_pos, 1.0);
 }
 """
 
-_TRACK_FS = """
+# Two fragment shaders for the track, one per draw (the window's triangles come ice first,
+# then the wall tops and outer faces: TrackGeometry.window_parts). A software rasteriser
+# runs every branch of a shader for every pixel, so the ice's pixels (most of the picture)
+# no longer pay for the concrete and wood, nor those for the ice pattern.
+_ICE_FS = """
 #version 330
 uniform vec3 fog_col;
 uniform vec2 wtop;
 uniform float floor_half;
-uniform float coping;
 in float v_s;
 in float v_w;
 in float v_light;
@@ -155,40 +163,52 @@ in float v_fog;
 out vec4 f_col;
 void main() {
     float w = v_w;
-    float beyond = max(wtop.x - w, w - wtop.y);
-    vec3 base;
-    float gloss = 0.0;
-    if (beyond > 0.0) {
-        if (beyond < coping) {
-            base = (beyond > coping - 0.05) ? vec3(0.15, 0.20, 0.45) : vec3(0.58, 0.57, 0.55);
-        } else {
-            base = fract(v_s / 2.0) < 0.5 ? vec3(0.36, 0.25, 0.16) : vec3(0.30, 0.21, 0.13);
-        }
-    } else {
-        float aw = abs(w);
-        // ice: runner streaks along the track and patches, fixed to (s, w) so they stream
-        // past; triangle waves (fract) at incommensurate rates: a texture lookup costs the
-        // software rasteriser twice as much. Faded out with the fog (no shimmer far away).
-        float st = abs(fract(w * 9.7 + 0.35 * abs(fract(v_s * 0.043) - 0.5)) - 0.5)
-                 + abs(fract(w * 23.3 + v_s * 0.011) - 0.5)
-                 + abs(fract(v_s * 0.61 + w * 2.9) - 0.5) * 0.8
-                 + abs(fract(v_s * 2.3 - w * 5.1) - 0.5) * 0.5;
-        base = vec3(0.86, 0.91, 0.97) * (1.0 + (st - 0.7) * 0.11 * (1.0 - v_fog));
-        gloss = 1.0;
-        float top = (w < 0.0 ? -wtop.x : wtop.y) - aw;  // m below the wall top, along w
-        float m = fract(v_s / 10.0);
-        if (aw > floor_half) {
-            base *= vec3(0.84, 0.90, 1.0);
-            if (m < 0.04 && top < 0.45 && top > 0.08) {
-                base = (fract(v_s / 50.0) < 0.2) ? vec3(0.85, 0.15, 0.15) : vec3(0.10, 0.25, 0.70);
-            }
-        } else if (m < 0.012) {
-            base *= vec3(0.80, 0.87, 1.0);  // faint bars across the floor every 10 m
-        }
-        if (top < 0.05) { base = vec3(0.12, 0.14, 0.35); gloss = 0.2; }  // painted lip
+    float aw = abs(w);
+    // ice: runner streaks along the track (coarse, wavering, and fine) and patches that
+    // stream past, fixed to (s, w); triangle waves (fract) at incommensurate rates: a
+    // texture lookup costs the software rasteriser twice as much. Three waves (a fourth,
+    // 1.6 m patches, cost 4-8 % of a picture and did not show). Faded out with the fog
+    // (no shimmer far away).
+    vec3 ph = vec3(w * 9.7 + 0.35 * abs(fract(v_s * 0.043) - 0.5), w * 23.3 + v_s * 0.011,
+                   v_s * 2.3 - w * 5.1);
+    float st = dot(abs(fract(ph) - 0.5), vec3(1.0, 1.0, 1.3));
+    vec3 base = vec3(0.86, 0.91, 0.97) * (1.0 + (st - 0.7) * 0.11 * (1.0 - v_fog));
+    float top = (w < 0.0 ? -wtop.x : wtop.y) - aw;  // m below the wall top, along w
+    float m = fract(v_s * 0.1);
+    bool wall = aw > floor_half;
+    // bluer walls; faint bars across the floor every 10 m
+    base *= wall ? vec3(0.84, 0.90, 1.0) : (m < 0.012 ? vec3(0.80, 0.87, 1.0) : vec3(1.0));
+    if (wall && m < 0.04 && top < 0.45 && top > 0.08) {  // wall markers, red every 50 m
+        base = (fract(v_s * 0.02) < 0.2) ? vec3(0.85, 0.15, 0.15) : vec3(0.10, 0.25, 0.70);
     }
-    vec3 col = base * v_light + gloss * v_spec * vec3(0.80, 0.86, 0.95);
+    bool lip = top < 0.05;  // the painted lip
+    vec3 col = lip ? vec3(0.12, 0.14, 0.35) * v_light + 0.2 * v_spec * vec3(0.80, 0.86, 0.95)
+                   : base * v_light + v_spec * vec3(0.80, 0.86, 0.95);
     f_col = vec4(mix(col, fog_col, v_fog), 1.0);
+}
+"""
+
+_TOP_FS = """
+#version 330
+uniform vec3 fog_col;
+uniform vec2 wtop;
+uniform float coping;
+in float v_s;
+in float v_w;
+in float v_light;
+in float v_spec;
+in float v_fog;
+out vec4 f_col;
+void main() {
+    // beside the ice: the concrete coping with a dark outer edge, then the wooden face
+    float beyond = max(wtop.x - v_w, v_w - wtop.y);
+    vec3 base;
+    if (beyond < coping) {
+        base = (beyond > coping - 0.05) ? vec3(0.15, 0.20, 0.45) : vec3(0.58, 0.57, 0.55);
+    } else {
+        base = fract(v_s / 2.0) < 0.5 ? vec3(0.36, 0.25, 0.16) : vec3(0.30, 0.21, 0.13);
+    }
+    f_col = vec4(mix(base * v_light, fog_col, v_fog), 1.0);
 }
 """
 
@@ -245,7 +265,8 @@ out vec4 f_col;
 void main() {
     vec3 col = texture(atlas, v_uv).rgb;
     float d = length(eye - v_pos);
-    float f = 0.85 * pow(clamp(d / fog_dist, 0.0, 1.0), 1.6);
+    float f = clamp(d / fog_dist, 0.0, 1.0);
+    f = 0.85 * f * sqrt(f);  // the track's fog (its vertex shader)
     f_col = vec4(mix(col, fog_col, f), 1.0);
 }
 """
@@ -330,13 +351,15 @@ class GLRenderer:
         self._drawn = 0
         # sums over the pictures drawn: render scale, triangles, CPU ms, wall ms per stage
         self._sums = np.zeros(3 + len(STAGES))
+        self._scale_counts: dict[float, int] = {}  # pictures drawn at each scale
         self.stage_ms: dict[str, float] = {}
         self._sky = gl.program(vertex_shader=_SKY_VS, fragment_shader=_SKY_FS)
         dome = sky_dome()
         self._sky_vao = gl.vertex_array(
             self._sky, [(gl.buffer(dome.tobytes()), "3f 3f", "in_dir", "in_col")]
         )
-        self._track = gl.program(vertex_shader=_TRACK_VS, fragment_shader=_TRACK_FS)
+        self._track = gl.program(vertex_shader=_TRACK_VS, fragment_shader=_ICE_FS)
+        self._track_top = gl.program(vertex_shader=_TRACK_VS, fragment_shader=_TOP_FS)
         self._track_vbo = None
         self._max_verts = 0
         self.cull = True  # draw only the sections the camera can see
@@ -344,6 +367,8 @@ class GLRenderer:
         self._max_tris = 0
         self._track_ibo = None
         self._track_vao = None
+        self._top_vao = None
+        self._n_ice = 0
         self._sled = gl.program(vertex_shader=_SLED_VS, fragment_shader=_SLED_FS)
         mesh = sled_mesh()
         self._sled_vao = gl.vertex_array(
@@ -390,13 +415,13 @@ class GLRenderer:
 
     # -- set-up -------------------------------------------------------------------------
     def _set_static_uniforms(self, floor_half: float) -> None:
-        t = self._track
-        t["sun"].value = tuple(SUN)
-        t["fog_col"].value = FOG
-        t["fog_dist"].value = self.view_ahead
-        t["wtop"].value = self.geometry.w_top
-        t["floor_half"].value = floor_half
-        t["coping"].value = COPING
+        for t in (self._track, self._track_top):
+            t["sun"].value = tuple(SUN)
+            t["fog_col"].value = FOG
+            t["fog_dist"].value = self.view_ahead
+            t["wtop"].value = self.geometry.w_top
+        self._track["floor_half"].value = floor_half
+        self._track_top["coping"].value = COPING
         self._sled["sun"].value = tuple(SUN)
         self._sign["fog_col"].value = FOG
         self._sign["fog_dist"].value = self.view_ahead
@@ -487,23 +512,28 @@ class GLRenderer:
         self._max_tris = int(tris * 1.1) + 64
         self._max_verts = int(verts * 1.1) + 64
         if self._track_vao is not None:
-            for obj in (self._track_vao, self._track_ibo, self._track_vbo):
+            for obj in (self._track_vao, self._top_vao, self._track_ibo, self._track_vbo):
                 obj.release()
         self._track_vbo = gl.buffer(reserve=self._max_verts * 32, dynamic=True)
         self._track_ibo = gl.buffer(reserve=self._max_tris * 12, dynamic=True)
-        self._track_vao = gl.vertex_array(
-            self._track,
-            [(self._track_vbo, "3f 3f 1f 1f", "in_pos", "in_nrm", "in_s", "in_w")],
-            index_buffer=self._track_ibo,
-            index_element_size=4,
+        # the ice and the wall tops / outer faces: the same buffers, a shader each
+        self._track_vao, self._top_vao = (
+            gl.vertex_array(
+                prog,
+                [(self._track_vbo, "3f 3f 1f 1f", "in_pos", "in_nrm", "in_s", "in_w")],
+                index_buffer=self._track_ibo,
+                index_element_size=4,
+            )
+            for prog in (self._track, self._track_top)
         )
         self.reallocs += 1
 
     def _upload_window(self, station: float, cam: Camera | None = None) -> int:
         """Write the track window around ``station`` into the dynamic buffers (only the
-        sections ``cam``, in the drawing frame, can see); returns its triangles."""
+        sections ``cam``, in the drawing frame, can see); returns its triangles (the ice's
+        first: :attr:`_n_ice` of them)."""
         t0 = time.perf_counter()
-        verts, tris = self.geometry.window(
+        verts, tris, self._n_ice = self.geometry.window_parts(
             station,
             behind=self.view_behind,
             ahead=self.view_ahead,
@@ -548,17 +578,19 @@ class GLRenderer:
         gl.disable(mgl.BLEND)
         gl.enable(mgl.DEPTH_TEST)
         gl.depth_func = "<="
-        t = self._track
-        t["mvp"].write(_f32(vp))
-        t["eye"].value = tuple(local.eye)
+        for t in (self._track, self._track_top):
+            t["mvp"].write(_f32(vp))
+            t["eye"].value = tuple(local.eye)
 
         # the ice is seen from inside the track, the wall tops from above, the outer faces
         # from outside: each face from its own side only (the picture is flipped in y,
         # which turns the mesh's counter-clockwise winding clockwise)
         gl.front_face = "cw"
         gl.enable(mgl.CULL_FACE)
-        if n:
-            self._track_vao.render(vertices=3 * n)
+        if self._n_ice:
+            self._track_vao.render(vertices=3 * self._n_ice)
+        if n > self._n_ice:
+            self._top_vao.render(vertices=3 * (n - self._n_ice), first=3 * self._n_ice)
         gl.disable(mgl.CULL_FACE)
         self.triangles_drawn = n
         s = self._sign
@@ -661,18 +693,25 @@ class GLRenderer:
         if self.auto_scale:
             # wall time: what the frame budget is made of, stretched when the machine is
             # shared (a lower scale then also takes less of the others' cores)
-            self.picker.observe(self.scale, self.triangles_drawn, (t3 - t0) * 1e3)
+            # the wait for the rasteriser and the read-back grow with the pixels; the rest
+            # (window, vertex work, scale to the window, blit) does not
+            self.picker.observe(
+                self.scale, self.triangles_drawn, (t3 - t0) * 1e3, pixel_ms=(t2 - t1) * 1e3
+            )
         self.hud.draw(surface, view, self.camera_name, show_map=self.show_map)
         t4 = time.perf_counter()
         stages = np.array([up, t1 - t0 - up, t2 - t1, t3 - t2, t4 - t3]) * 1e3
         self.stage_ms = dict(zip(STAGES, stages.tolist(), strict=True))
         self._drawn += 1
         self._sums += np.concatenate([[self.scale, self.triangles_drawn, cost], stages])
+        self._scale_counts[self.scale] = self._scale_counts.get(self.scale, 0) + 1
 
     def stats(self) -> dict[str, Any]:
         """What the pictures drawn so far cost: mean render scale, triangles and CPU ms of
-        the 3D picture (render and read back, without the HUD), and the wall ms of each
-        stage of :meth:`draw` (``<stage>_ms_mean``)."""
+        the 3D picture (render and read back, without the HUD), the wall ms of each stage
+        of :meth:`draw` (``<stage>_ms_mean``), and the share of pictures drawn at each
+        resolution (``render_sizes``, "WxH": share; below the window's size at a render
+        scale under 1, then scaled up to it)."""
         mean = self._sums / max(self._drawn, 1)
         out = {
             "view": "gl",
@@ -681,6 +720,11 @@ class GLRenderer:
             "render_cpu_ms_mean": float(mean[2]),
             "track_buffer_reallocs": self.reallocs,
             "render_scale_changes": self.scale_changes,
+            # the picture's own resolution (before the scale to the window): share of pictures
+            "render_sizes": {
+                "x".join(map(str, self._target(sc)[1])): round(k / max(self._drawn, 1), 4)
+                for sc, k in sorted(self._scale_counts.items(), reverse=True)
+            },
         }
         out.update({f"{k}_ms_mean": float(v) for k, v in zip(STAGES, mean[3:], strict=True)})
         return out

@@ -26,6 +26,7 @@ from skeleton_exudyn.ui.render import Renderer
 
 COPING = 0.30  # m, width of the concrete wall top beside the ice
 OUTER = 1.0  # m, height of the outer wall face below the top
+SIDE_COLUMNS = 4  # columns beside the ice on each side: outer face, coping (two normals), top
 CURVE_POINT = re.compile(r"^C\d+ (in|out)$")
 
 
@@ -148,28 +149,55 @@ class TrackGeometry:
     def window(
         self, station: float, camera: Camera | None = None, **kwargs: float
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The drawn window around ``station``: vertices (R C, 8) float32 of the sections
+        """The drawn window around ``station``: vertices (V, 8) float32 of the sections
         :meth:`rows` picks, and triangle indices (n, 3) uint32 into them (two triangles per
-        quad between consecutive picked sections). With a ``camera`` (in the geometry's
-        frame) only the bands between two picked sections it can see are kept (a sphere
-        around each band against its frustum). A compact vertex array per frame: the
-        software rasteriser shades every vertex of an indexed draw's index range."""
+        quad between consecutive picked sections), the ice's first (see
+        :meth:`window_parts`). With a ``camera`` (in the geometry's frame) only the bands
+        between two picked sections it can see are kept (a sphere around each band against
+        its frustum)."""
+        verts, tris, _ = self.window_parts(station, camera=camera, **kwargs)
+        return verts, tris
+
+    def window_parts(
+        self, station: float, camera: Camera | None = None, **kwargs: float
+    ) -> tuple[np.ndarray, np.ndarray, int]:
+        """:meth:`window` in two parts, for two draws with their own shaders: vertices,
+        triangles, and how many of the triangles are the ice's (the first ones; the rest
+        are the wall tops and outer faces). The vertex array holds the ice's columns of
+        every kept section first, then the side columns: each part's indices span its own
+        vertices only (the software rasteriser shades every vertex in an indexed draw's
+        index range). The zero-width quads where a wall top meets the ice (the same points
+        with the two normals) are left out. A compact vertex array per frame."""
         rows = self.rows(station, **kwargs)
         C = self.columns
-        tris = grid_triangles(len(rows), C)
-        if camera is not None and len(rows) > 1:
+        seen = np.ones(max(len(rows) - 1, 0), dtype=bool)
+        if len(rows) > 1 and camera is not None:
             c, r = self.centres[rows], self.radii[rows]
             gap = np.linalg.norm(c[1:] - c[:-1], axis=1)
             seen = camera.sees(0.5 * (c[1:] + c[:-1]), np.maximum(r[1:], r[:-1]) + 0.5 * gap)
             keep = np.zeros(len(rows), dtype=bool)
             keep[:-1] |= seen
             keep[1:] |= seen
-            new_row = np.cumsum(keep) - 1
-            tris = tris.reshape(len(rows) - 1, -1, 3)[seen].reshape(-1, 3)
-            tris = (new_row[tris // C] * C + tris % C).astype(np.uint32)
-            rows = rows[keep]
-        verts = self.vertices[rows].reshape(-1, 8)
-        return verts, tris
+            kept = np.nonzero(keep)[0]
+            # the bands between consecutive kept rows: drawn when seen (then the two rows
+            # are neighbours); kept rows with a gap between them are not joined
+            seen = seen[kept[:-1]]
+            rows = rows[kept]
+        R = len(rows)
+        ice_cols = np.arange(SIDE_COLUMNS, C - SIDE_COLUMNS)
+        side_cols = np.r_[0:SIDE_COLUMNS, C - SIDE_COLUMNS : C]
+        v = self.vertices[rows]
+        verts = np.concatenate([v[:, ice_cols].reshape(-1, 8), v[:, side_cols].reshape(-1, 8)])
+        nc, ns = len(ice_cols), len(side_cols)
+        if R < 2:
+            return verts, np.zeros((0, 3), dtype=np.uint32), 0
+        ice = grid_triangles(R, nc).reshape(R - 1, -1, 3)[seen].reshape(-1, 3)
+        side = grid_triangles(R, ns).reshape(R - 1, ns - 1, 2, 3)
+        # per side: the outer face (quad 0) and the coping's top (quad 2); quad 1 joins the
+        # coping's two normals (zero width), the middle quad joins the two sides
+        side = side[seen][:, [0, 2, ns - 4, ns - 2]].reshape(-1, 3) + R * nc
+        tris = np.concatenate([ice, side]).astype(np.uint32)
+        return verts, tris, len(ice)
 
 
 def line_strips(
@@ -184,7 +212,8 @@ def line_strips(
     its normal, ``2 half_width`` m wide along the track (drawn as geometry: a per-pixel test
     against every line cost the software rasteriser more than the whole track)."""
     rows_out = []
-    inner = slice(4, geometry.columns - 4)  # the ice only (not the wall tops, outer faces)
+    # the ice only (not the wall tops, outer faces)
+    inner = slice(SIDE_COLUMNS, geometry.columns - SIDE_COLUMNS)
     for (_, st), col in zip(lines, colours, strict=True):
         k = np.searchsorted(geometry.s, [st - half_width, st + half_width])
         k = np.clip(k, 0, len(geometry.s) - 1)

@@ -196,6 +196,7 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
             stages: dict[str, list[list[float]]] = {k: [] for k in CAMERAS}
             tris: dict[str, list[int]] = {k: [] for k in CAMERAS}
             scales: list[float] = []
+            pictures: list[str] = []  # each picture's own resolution
             for i, t in enumerate(times):
                 view = poses.view(float(t), ghost=ghost)
                 for cam in CAMERAS:
@@ -203,6 +204,7 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
                     w, c = _timed(gl, screen, view)
                     tris[cam].append(gl.triangles_drawn)
                     scales.append(gl.scale)
+                    pictures.append("x".join(map(str, gl._target()[1])))
                     if i >= skip:
                         samples[cam][0].append(w)
                         samples[cam][1].append(c)
@@ -228,6 +230,10 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
                     }
                     case["triangles_mean"] = int(np.mean(tris[key]))
                     case["render_scale_mean"] = round(float(np.mean(scales)), 3)
+                    n_pic = len(pictures)
+                    case["render_sizes"] = {
+                        k: round(pictures.count(k) / n_pic, 3) for k in sorted(set(pictures))
+                    }
                 results["cases"].append(case)
                 print(json.dumps(case), file=sys.stderr)
         gl.release()
@@ -252,6 +258,7 @@ PLAY_FIELDS = (
     "frame_cpu_ms_max",
     "cpu_slow_frames",
     "render_scale_mean",
+    "render_sizes",
     "triangles_mean",
     "submit_ms_mean",
     "raster_ms_mean",

@@ -85,3 +85,40 @@ def test_an_overestimated_slope_does_not_make_more_pixels_look_cheap():
     # scale 1 costs 2 ms. The whole cost scaled says 17.8 ms: stay at 3/4.
     assert picker.predict(1.0, 10000) > 12.0
     assert picker.choose(0.75, 10000) == 0.75
+
+
+def split_cost(scale: float, triangles: int) -> tuple[float, float]:
+    """A picture with a part that does not grow with the pixels (vertex work, upload, the
+    scale to the window: 4 ms and 0.1 us a triangle) and one that does (8 ms at scale 1):
+    (cost ms, the pixels' part ms)."""
+    px = 8.0 * scale**2
+    return 4.0 + 0.1e-3 * triangles + px, px
+
+
+def test_a_step_up_scales_only_the_pixels_part_when_the_pictures_tell_it():
+    picker = ScalePicker(SCALES, budget_ms=12.0, hold=30)
+    scale, shots = 0.5, []
+    for _ in range(200):
+        scale = picker.choose(scale, 5000)
+        c, px = split_cost(scale, 5000)
+        picker.observe(scale, 5000, c, pixel_ms=px)
+        shots.append((scale, c))
+    scales = [s for s, _ in shots]
+    # at 1/2: 4.5 + 2 ms. The whole cost scaled would say 3/4 costs 14.6 ms; the pixels'
+    # part scaled says 4.5 + 2 x 2.25 = 9.0 (under 0.85 x 12): up after the hold
+    assert scales[:30] == [0.5] * 30 and scales[-1] == 0.75
+    assert all(c <= 12.0 for _, c in shots)
+    # scale 1 from 3/4: 4.5 + 4.5 x 1.78 = 12.5 ms, over the margin: no step up
+    assert picker.predict(1.0, 5000) == pytest.approx(12.5)
+    assert 1.0 not in scales
+
+
+def test_without_the_pixels_part_a_step_up_is_the_whole_cost_scaled():
+    picker = ScalePicker(SCALES, budget_ms=12.0, hold=5)
+    for _ in range(40):
+        c, _ = split_cost(0.5, 5000)
+        assert picker.choose(0.5, 5000) == 0.5  # 6.5 x 2.25 = 14.6 ms at 3/4
+        picker.observe(0.5, 5000, c)
+    assert picker.predict(0.75, 5000) == pytest.approx(6.5 * 2.25)
+    with pytest.raises(ValueError, match="pixel_ms"):
+        picker.observe(0.5, 5000, 8.0, pixel_ms=9.0)

@@ -22,7 +22,13 @@ from skeleton_exudyn.analysis.telemetry import rotation_matrices
 from skeleton_exudyn.ui.camera import Camera, CameraRig, TrackLine
 from skeleton_exudyn.ui.frame_budget import ScalePicker
 from skeleton_exudyn.ui.render import Renderer, ViewState
-from skeleton_exudyn.ui.scene3d import TrackGeometry, line_points, sled_mesh
+from skeleton_exudyn.ui.scene3d import (
+    SIDE_COLUMNS,
+    TrackGeometry,
+    grid_triangles,
+    line_points,
+    sled_mesh,
+)
 from tests.support.play_track import TIMING, SlidingPoint, make_grid
 
 SIZE = (320, 180)
@@ -254,6 +260,36 @@ def test_the_track_window_is_bounded_whatever_the_track_length():
     assert s[rows].min() >= 1000.0 - 31 and s[rows].max() <= 1000.0 + 165
 
 
+def test_the_window_comes_in_two_parts_ice_first_each_on_its_own_vertices(grid):
+    """The ice and the wall tops / outer faces are drawn with a shader each: the ice's
+    triangles first, each part indexing only its own block of vertices (a software
+    rasteriser shades every vertex in a draw's index range), covering the same surface as
+    the whole grid of the window without its zero-width quads."""
+    geo = TrackGeometry.from_grid(grid.s, grid.w, grid.points)
+    verts, tris, n_ice = geo.window_parts(80.0)
+    rows = geo.rows(80.0)
+    R, C = len(rows), geo.columns
+    n_ice_verts = R * (C - 2 * SIDE_COLUMNS)
+    assert 0 < n_ice < len(tris) and len(verts) == R * C
+    assert tris[:n_ice].max() < n_ice_verts <= tris[n_ice:].min()
+    w_lo, w_hi = geo.w_top
+    w = verts[:, 7]
+    assert np.all((w[:n_ice_verts] >= w_lo) & (w[:n_ice_verts] <= w_hi))
+    assert np.all((w[n_ice_verts:] < w_lo) | (w[n_ice_verts:] > w_hi))
+
+    def areas(v, t):
+        p = v[:, :3].astype(float)[t]
+        return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+
+    a = areas(verts, tris)
+    assert a.min() > 1e-6  # no zero-width quads
+    whole = areas(geo.vertices[rows].reshape(-1, 8), grid_triangles(R, C))
+    assert a.sum() == pytest.approx(whole.sum(), rel=1e-6)
+    v2, t2 = geo.window(80.0)
+    np.testing.assert_array_equal(v2, verts)
+    np.testing.assert_array_equal(t2, tris)
+
+
 def test_the_frustum_test_keeps_what_the_camera_sees_and_no_more():
     cam = Camera(
         np.zeros(3), np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]), 90.0, (200, 100)
@@ -357,6 +393,7 @@ def test_dynamic_resolution_steps_down_when_pictures_cost_too_much(ctx, grid, sc
     assert r.frame_rgb().shape == (135, 240, 3)  # rendered at 3/4, shown at window size
     stats = r.stats()
     assert stats["render_scale_mean"] == 0.75 and stats["triangles_mean"] > 1000
+    assert stats["render_sizes"] == {"240x135": 1.0}  # the picture's own resolution
     img = pygame.surfarray.array3d(screen).swapaxes(0, 1)[: SIZE[1], : SIZE[0]].astype(int)
     assert len({tuple(c) for c in img[60:120:3, 100:220:3].reshape(-1, 3)}) > 20
     # the window shows the small picture scaled up, colours kept (not BGR)
