@@ -39,17 +39,21 @@ class Camera:
     far: float = 400.0
 
     def basis(self) -> np.ndarray:
-        """Rows right, up, back (OpenGL camera axes x, y, z) in frame N."""
-        f = np.asarray(self.forward, dtype=float)
-        f = f / np.linalg.norm(f)
-        r = np.cross(f, np.asarray(self.up, dtype=float))
-        n = np.linalg.norm(r)
-        if n < 1e-9:  # up along forward: any perpendicular
-            r = np.cross(f, [1.0, 0.0, 0.0] if abs(f[0]) < 0.9 else [0.0, 1.0, 0.0])
-            n = np.linalg.norm(r)
-        r = r / n
-        u = np.cross(r, f)
-        return np.stack([r, u, -f])
+        """Rows right, up, back (OpenGL camera axes x, y, z) in frame N (worked out once
+        per camera: a picture asks for it three times)."""
+        b = self.__dict__.get("_basis")
+        if b is None:
+            f = np.asarray(self.forward, dtype=float)
+            f = f / math.sqrt(f @ f)
+            r = _cross(f, np.asarray(self.up, dtype=float))
+            n = math.sqrt(r @ r)
+            if n < 1e-9:  # up along forward: any perpendicular
+                r = _cross(f, np.array([1.0, 0.0, 0.0] if abs(f[0]) < 0.9 else [0.0, 1.0, 0.0]))
+                n = math.sqrt(r @ r)
+            r = r / n
+            b = np.stack([r, _cross(r, f), -f])
+            object.__setattr__(self, "_basis", b)  # frozen: the cache is not a field
+        return b.copy()
 
     def view_matrix(self) -> np.ndarray:
         """4x4 world -> camera (column-vector convention)."""
@@ -105,6 +109,13 @@ class Camera:
         return np.stack([px, py], axis=-1), depth
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The cross product of two 3-vectors (``np.cross`` without its axis handling)."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
 class TrackLine:
     """The profile line of a section grid, for placing cameras and signs.
 
@@ -118,8 +129,16 @@ class TrackLine:
         self.left_top = np.asarray(points[:, -1, :], dtype=float)
 
     def point(self, station: float) -> np.ndarray:
-        """Profile-line point at ``station`` (linear between sections), m."""
-        return np.array([np.interp(station, self.s, self.centre[:, j]) for j in range(3)])
+        """Profile-line point at ``station`` (linear between sections, held at the ends:
+        ``np.interp`` per coordinate), m."""
+        s = self.s
+        if station <= s[0]:
+            return self.centre[0].copy()
+        if station >= s[-1]:
+            return self.centre[-1].copy()
+        k = int(np.searchsorted(s, station, side="right")) - 1
+        c0, c1 = self.centre[k], self.centre[k + 1]
+        return (c1 - c0) / (s[k + 1] - s[k]) * (station - s[k]) + c0
 
     def direction(self, station: float, back: float = 3.0, ahead: float = 3.0) -> np.ndarray:
         """Unit direction of the line from ``station - back`` to ``station + ahead``."""

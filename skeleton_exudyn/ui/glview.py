@@ -67,7 +67,7 @@ _SKY_FS = """
 #version 330
 in vec3 v_col;
 out vec4 f_col;
-void main() { f_col = vec4(v_col, 1.0); }
+void main() { f_col = OUT(vec4(v_col, 1.0)); }
 """
 
 
@@ -171,7 +171,7 @@ void main() {
     // (no shimmer far away).
     vec3 ph = vec3(w * 9.7 + 0.35 * abs(fract(v_s * 0.043) - 0.5), w * 23.3 + v_s * 0.011,
                    v_s * 2.3 - w * 5.1);
-    float st = dot(abs(fract(ph) - 0.5), vec3(1.0, 1.0, 1.3));
+    float st = dot(abs(fract(ph) - 0.5), vec3(1.0, 1.0, 0.9));
     vec3 base = vec3(0.86, 0.91, 0.97) * (1.0 + (st - 0.7) * 0.11 * (1.0 - v_fog));
     float top = (w < 0.0 ? -wtop.x : wtop.y) - aw;  // m below the wall top, along w
     float m = fract(v_s * 0.1);
@@ -184,7 +184,7 @@ void main() {
     bool lip = top < 0.05;  // the painted lip
     vec3 col = lip ? vec3(0.12, 0.14, 0.35) * v_light + 0.2 * v_spec * vec3(0.80, 0.86, 0.95)
                    : base * v_light + v_spec * vec3(0.80, 0.86, 0.95);
-    f_col = vec4(mix(col, fog_col, v_fog), 1.0);
+    f_col = OUT(vec4(mix(col, fog_col, v_fog), 1.0));
 }
 """
 
@@ -208,7 +208,7 @@ void main() {
     } else {
         base = fract(v_s / 2.0) < 0.5 ? vec3(0.36, 0.25, 0.16) : vec3(0.30, 0.21, 0.13);
     }
-    f_col = vec4(mix(base * v_light, fog_col, v_fog), 1.0);
+    f_col = OUT(vec4(mix(base * v_light, fog_col, v_fog), 1.0));
 }
 """
 
@@ -239,7 +239,7 @@ void main() {
     vec3 base = tint.a < 1.0 ? tint.rgb : v_col;
     float diff = max(dot(n, sun), 0.0);
     vec3 col = base * (0.35 + 0.2 * (0.5 + 0.5 * n.z) + 0.55 * diff);
-    f_col = vec4(col, tint.a);
+    f_col = OUT(vec4(col, tint.a));
 }
 """
 
@@ -267,9 +267,33 @@ void main() {
     float d = length(eye - v_pos);
     float f = clamp(d / fog_dist, 0.0, 1.0);
     f = 0.85 * f * sqrt(f);  // the track's fog (its vertex shader)
-    f_col = vec4(mix(col, fog_col, f), 1.0);
+    f_col = OUT(vec4(mix(col, fog_col, f), 1.0));
 }
 """
+
+
+# SDL's usual window layout, XRGB8888: 32 bit, in memory blue, green, red, unused. When the
+# window has it, every fragment shader writes its colour in that order (OUT), so the read-back
+# lands in the window's surface as it is: at render scale 1 straight into the window, below
+# it into a surface of the window's layout scaled into the window; no per-pixel conversion
+# in a blit (0.5-0.9 ms at 1280x720, measured)
+WINDOW_MASKS = (0xFF0000, 0xFF00, 0xFF)
+
+
+def window_layout(surface: pygame.Surface | None) -> bool:
+    """Whether ``surface`` is 32-bit XRGB/ARGB8888 with rows packed (no padding)."""
+    return (
+        surface is not None
+        and surface.get_bitsize() == 32
+        and tuple(surface.get_masks()[:3]) == WINDOW_MASKS
+        and surface.get_pitch() == 4 * surface.get_width()
+    )
+
+
+def _fs(source: str, bgra: bool) -> str:
+    """A fragment shader with its output order (``OUT``): blue first when ``bgra``."""
+    out = "#define OUT(c) (c).bgra\n" if bgra else "#define OUT(c) (c)\n"
+    return source.replace("#version 330\n", "#version 330\n" + out, 1)
 
 
 def _f32(m: np.ndarray) -> bytes:
@@ -353,13 +377,18 @@ class GLRenderer:
         self._sums = np.zeros(3 + len(STAGES))
         self._scale_counts: dict[float, int] = {}  # pictures drawn at each scale
         self.stage_ms: dict[str, float] = {}
-        self._sky = gl.program(vertex_shader=_SKY_VS, fragment_shader=_SKY_FS)
+        # the window's layout (a window open before the renderer is made): see WINDOW_MASKS
+        self._window = pygame.display.get_surface()
+        self.bgra = window_layout(self._window)
+        bgra = self.bgra
+        self._clear = GROUND[::-1] if bgra else GROUND
+        self._sky = gl.program(vertex_shader=_SKY_VS, fragment_shader=_fs(_SKY_FS, bgra))
         dome = sky_dome()
         self._sky_vao = gl.vertex_array(
             self._sky, [(gl.buffer(dome.tobytes()), "3f 3f", "in_dir", "in_col")]
         )
-        self._track = gl.program(vertex_shader=_TRACK_VS, fragment_shader=_ICE_FS)
-        self._track_top = gl.program(vertex_shader=_TRACK_VS, fragment_shader=_TOP_FS)
+        self._track = gl.program(vertex_shader=_TRACK_VS, fragment_shader=_fs(_ICE_FS, bgra))
+        self._track_top = gl.program(vertex_shader=_TRACK_VS, fragment_shader=_fs(_TOP_FS, bgra))
         self._track_vbo = None
         self._max_verts = 0
         self.cull = True  # draw only the sections the camera can see
@@ -369,7 +398,7 @@ class GLRenderer:
         self._track_vao = None
         self._top_vao = None
         self._n_ice = 0
-        self._sled = gl.program(vertex_shader=_SLED_VS, fragment_shader=_SLED_FS)
+        self._sled = gl.program(vertex_shader=_SLED_VS, fragment_shader=_fs(_SLED_FS, bgra))
         mesh = sled_mesh()
         self._sled_vao = gl.vertex_array(
             self._sled, [(gl.buffer(mesh.tobytes()), "3f 3f 3f", "in_pos", "in_nrm", "in_col")]
@@ -383,7 +412,7 @@ class GLRenderer:
                 self._sled,
                 [(gl.buffer(strips.tobytes()), "3f 3f 3f", "in_pos", "in_nrm", "in_col")],
             )
-        self._sign = gl.program(vertex_shader=_SIGN_VS, fragment_shader=_SIGN_FS)
+        self._sign = gl.program(vertex_shader=_SIGN_VS, fragment_shader=_fs(_SIGN_FS, bgra))
         self._sign_vao, self._atlas = self._make_signs()
         self._set_static_uniforms(floor_half_width)
         self.upload_ms = 0.0
@@ -564,7 +593,8 @@ class GLRenderer:
         kind = kind or self.camera_name
         cam = self.camera(view, kind)
         local = self._local(cam)
-        vp = local.projection_matrix() @ local.view_matrix()
+        proj, view_m = local.projection_matrix(), local.view_matrix()
+        vp = proj @ view_m
         gl = self.ctx
         n = self._upload_window(view.s, local)
         if self.auto_scale:
@@ -573,7 +603,7 @@ class GLRenderer:
         fbo, size = self._target()[:2]
         fbo.use()
         gl.viewport = (0, 0, *size)
-        fbo.clear(*GROUND, 1.0, depth=1.0)
+        fbo.clear(*self._clear, 1.0, depth=1.0)
         gl.disable(mgl.CULL_FACE)
         gl.disable(mgl.BLEND)
         gl.enable(mgl.DEPTH_TEST)
@@ -609,9 +639,8 @@ class GLRenderer:
             self._draw_sled(vp, view.pos, view.quat, (1.0, 1.0, 1.0, 1.0))
         # the sky after the opaque parts, at the far plane: only the pixels nothing covers
         # run its shader
-        rot_only = local.view_matrix().copy()
-        rot_only[:3, 3] = 0.0
-        self._sky["vp_rot"].write(_f32(local.projection_matrix() @ rot_only))
+        view_m[:3, 3] = 0.0  # the rotation only
+        self._sky["vp_rot"].write(_f32(proj @ view_m))
         self._sky_vao.render()
         self.ghost_drawn = view.ghost_pos is not None and view.ghost_quat is not None
         if self.ghost_drawn:
@@ -625,8 +654,11 @@ class GLRenderer:
         return cam
 
     def _target(self, scale: float | None = None) -> tuple:
-        """(framebuffer, its size, RGBA read buffer, the surface on that buffer, window-size
-        surface or None) of render scale ``scale`` (None: the current one)."""
+        """(framebuffer, its size, RGBA read buffer or None, the surface the picture is read
+        into, window-size surface or None) of render scale ``scale`` (None: the current
+        one). In the window's layout (:attr:`bgra`) the picture is read into the surface's
+        own pixels (no buffer) and scaled straight into the window (no window-size
+        surface)."""
         scale = self.scale if scale is None else scale
         t = self._targets.get(scale)
         if t is None:
@@ -640,14 +672,20 @@ class GLRenderer:
                 depth_attachment=gl.depth_renderbuffer(size),
             )
             # read back as RGBA, the framebuffer's own layout (a plain copy; RGB costs the
-            # driver a conversion of every pixel), into a buffer that a surface made once
-            # shares; a scaled render is scaled into a window-size surface made once too
-            buf = bytearray(size[0] * size[1] * 4)
-            img = pygame.image.frombuffer(buf, size, "RGBX")
-            big = None if size == self.size else pygame.Surface(self.size, 0, img)
+            # driver a conversion of every pixel). In the window's layout (bgra): into a
+            # surface of that layout (buf None), or at the window's size into the window
+            # itself. Otherwise into a buffer that a surface made once shares, scaled into a
+            # window-size surface made once.
+            if self.bgra:
+                buf, big = None, None
+                img = pygame.Surface(size, 0, self._window)
+            else:
+                buf = bytearray(size[0] * size[1] * 4)
+                img = pygame.image.frombuffer(buf, size, "RGBX")
+                big = None if size == self.size else pygame.Surface(self.size, 0, img)
             fbo.use()
-            fbo.clear(*GROUND, 1.0, depth=1.0)
-            fbo.read_into(buf, components=4, alignment=1)  # the driver's first-use work now
+            fbo.clear(*self._clear, 1.0, depth=1.0)
+            self._read(fbo, img, buf)  # the driver's first-use work now
             t = self._targets[scale] = (fbo, size, buf, img, big)
         return t
 
@@ -656,13 +694,25 @@ class GLRenderer:
         """The framebuffer of the current render scale."""
         return self._target()[0]
 
+    @staticmethod
+    def _read(fbo, img: pygame.Surface, buf: bytearray | None) -> None:
+        """Read the framebuffer into ``buf``, or (None) into ``img``'s own pixels."""
+        if buf is not None:
+            fbo.read_into(buf, components=4, alignment=1)
+            return
+        pixels = img.get_buffer()  # locks img until released
+        try:
+            fbo.read_into(pixels, components=4, alignment=1)
+        finally:
+            del pixels
+
     def frame_rgb(self) -> np.ndarray:
-        """The framebuffer's picture, (height, width, 3) uint8, top row first (at the
+        """The framebuffer's picture, (height, width, 3) uint8 RGB, top row first (at the
         render scale's size)."""
-        fbo, size, buf, _, _ = self._target()
-        fbo.read_into(buf, components=4, alignment=1)
-        rgba = np.frombuffer(buf, dtype=np.uint8).reshape(size[1], size[0], 4)
-        return np.ascontiguousarray(rgba[:, :, :3])
+        fbo, size = self._target()[:2]
+        rgba = np.frombuffer(fbo.read(components=4, alignment=1), dtype=np.uint8)
+        rgba = rgba.reshape(size[1], size[0], 4)
+        return np.ascontiguousarray(rgba[:, :, 2::-1] if self.bgra else rgba[:, :, :3])
 
     def draw(self, surface: pygame.Surface, view: ViewState) -> None:
         """Paint the picture of ``view`` and the HUD onto ``surface`` (the window's size).
@@ -681,13 +731,22 @@ class GLRenderer:
         t1 = time.perf_counter()
         up = self.upload_ms * 1e-3
         fbo, size, buf, img, big = self._target()
-        fbo.read_into(buf, components=4, alignment=1)
+        # the window's layout and size: read or scale into it as it is
+        same = self.bgra and surface.get_size() == self.size and window_layout(surface)
+        straight = same and size == self.size
+        self._read(fbo, surface if straight else img, buf)
         t2 = time.perf_counter()
         self.gl_ms = (t2 - t0) * 1e3
-        if big is not None:
-            pygame.transform.scale(img, self.size, big)
-            img = big
-        surface.blit(img, (0, 0))
+        if not straight:
+            if same:
+                pygame.transform.scale(img, self.size, surface)  # the same layout
+            else:
+                if big is not None:
+                    pygame.transform.scale(img, self.size, big)
+                    img = big
+                elif size != self.size:
+                    img = pygame.transform.scale(img, self.size)
+                surface.blit(img, (0, 0))
         t3 = time.perf_counter()
         cost = (time.process_time() - c0) * 1e3
         if self.auto_scale:

@@ -123,6 +123,31 @@ class TrackGeometry:
         """Vertices per section."""
         return self.vertices.shape[1]
 
+    def _blocks(self) -> tuple[np.ndarray, np.ndarray]:
+        """The vertices as (K, ice columns, 8) and (K, side columns, 8) blocks (made once)."""
+        if self.__dict__.get("_ice_v") is None:
+            C = self.columns
+            self._ice_v = np.ascontiguousarray(self.vertices[:, SIDE_COLUMNS : C - SIDE_COLUMNS])
+            side = np.r_[0:SIDE_COLUMNS, C - SIDE_COLUMNS : C]
+            self._side_v = np.ascontiguousarray(self.vertices[:, side])
+            self._tri_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        return self._ice_v, self._side_v
+
+    def _templates(self, R: int) -> tuple[np.ndarray, np.ndarray]:
+        """Triangles per band of ``R`` rows, (R - 1, m, 3) uint32, of the ice's block and of
+        the side block (offset past the ice's vertices): per side the outer face (quad 0)
+        and the coping's top (quad 2); quad 1 joins the coping's two normals (zero width)
+        and the middle quad joins the two sides. Made once per ``R``."""
+        t = self._tri_cache.get(R)
+        if t is None:
+            nc = self.columns - 2 * SIDE_COLUMNS
+            ns = 2 * SIDE_COLUMNS
+            ice = grid_triangles(R, nc).reshape(R - 1, -1, 3)
+            side = grid_triangles(R, ns).reshape(R - 1, ns - 1, 2, 3)[:, [0, 2, ns - 4, ns - 2]]
+            side = np.ascontiguousarray(side.reshape(R - 1, -1, 3)) + np.uint32(R * nc)
+            t = self._tri_cache[R] = (ice, side)
+        return t
+
     def rows(
         self, station: float, behind: float = 30.0, ahead: float = 160.0, base: float = 0.3
     ) -> np.ndarray:
@@ -169,7 +194,6 @@ class TrackGeometry:
         index range). The zero-width quads where a wall top meets the ice (the same points
         with the two normals) are left out. A compact vertex array per frame."""
         rows = self.rows(station, **kwargs)
-        C = self.columns
         seen = np.ones(max(len(rows) - 1, 0), dtype=bool)
         if len(rows) > 1 and camera is not None:
             c, r = self.centres[rows], self.radii[rows]
@@ -184,19 +208,14 @@ class TrackGeometry:
             seen = seen[kept[:-1]]
             rows = rows[kept]
         R = len(rows)
-        ice_cols = np.arange(SIDE_COLUMNS, C - SIDE_COLUMNS)
-        side_cols = np.r_[0:SIDE_COLUMNS, C - SIDE_COLUMNS : C]
-        v = self.vertices[rows]
-        verts = np.concatenate([v[:, ice_cols].reshape(-1, 8), v[:, side_cols].reshape(-1, 8)])
-        nc, ns = len(ice_cols), len(side_cols)
+        ice_v, side_v = self._blocks()
+        verts = np.concatenate([ice_v[rows].reshape(-1, 8), side_v[rows].reshape(-1, 8)])
         if R < 2:
             return verts, np.zeros((0, 3), dtype=np.uint32), 0
-        ice = grid_triangles(R, nc).reshape(R - 1, -1, 3)[seen].reshape(-1, 3)
-        side = grid_triangles(R, ns).reshape(R - 1, ns - 1, 2, 3)
-        # per side: the outer face (quad 0) and the coping's top (quad 2); quad 1 joins the
-        # coping's two normals (zero width), the middle quad joins the two sides
-        side = side[seen][:, [0, 2, ns - 4, ns - 2]].reshape(-1, 3) + R * nc
-        tris = np.concatenate([ice, side]).astype(np.uint32)
+        ice_t, side_t = self._templates(R)
+        ice = ice_t[seen].reshape(-1, 3)
+        side = side_t[seen].reshape(-1, 3)
+        tris = np.concatenate([ice, side])
         return verts, tris, len(ice)
 
 

@@ -363,6 +363,31 @@ def test_draw_fills_the_window_with_the_picture_and_the_hud(ctx, grid, screen):
         renderer(ctx, grid, camera="side")
 
 
+@pytest.mark.parametrize("scale", [1.0, 0.75])
+def test_the_picture_reaches_any_surface_with_its_colours(ctx, grid, screen, scale):
+    """In the window's own layout the picture is read (scale 1) or scaled (below) straight
+    into the window; any other surface gets it through a blit: the same colours in both."""
+    from skeleton_exudyn.ui.glview import window_layout
+
+    r = renderer(ctx, grid, render_scale=scale)
+    assert r.bgra == window_layout(screen)  # SDL's usual XRGB8888 here
+    view = view_at(20.0)
+    r.show_map = False
+    r.draw(screen, view)
+    shown = pygame.surfarray.array3d(screen).swapaxes(0, 1)[: SIZE[1], : SIZE[0]].astype(int)
+    other = pygame.Surface(SIZE, 0, 24)  # a layout of its own: RGB, 3 bytes a pixel
+    assert not window_layout(other)
+    r.draw(other, view)
+    drawn = pygame.surfarray.array3d(other).swapaxes(0, 1).astype(int)
+    middle = (slice(90, 120), slice(140, 180))  # clear of the HUD's panels
+    np.testing.assert_array_equal(shown[middle], drawn[middle])
+    assert len({tuple(c) for c in drawn[middle].reshape(-1, 3)}) > 5  # the picture, not a fill
+    if scale == 1.0:
+        np.testing.assert_array_equal(shown[middle], r.frame_rgb().astype(int)[middle])
+    sky = r.frame_rgb().astype(int)[2, r.frame_rgb().shape[1] // 2]
+    assert sky[2] > sky[0] + 15  # bluish sky at the top, not reddish (no channel swap)
+
+
 def test_without_an_opengl_context_the_2d_view_is_used(monkeypatch, screen, capsys):
     from skeleton_exudyn.ui import glview, views
 
