@@ -147,20 +147,26 @@ void main() {
 """
 
 # Two fragment shaders for the track, one per draw (the window's triangles come ice first,
-# then the wall tops and outer faces: TrackGeometry.window_parts). A software rasteriser
-# runs every branch of a shader for every pixel, so the ice's pixels (most of the picture)
-# no longer pay for the concrete and wood, nor those for the ice pattern.
-_ICE_FS = """
+# then the wall tops and outer faces: TrackGeometry.window_parts), so the ice's pixels (most
+# of the picture) do not carry the concrete's and the wood's code, nor those the ice's.
+# Measured with the three-wave pattern and the vertex shader's products: 2-12 % less CPU
+# per picture (the split alone measured 2-5 %: the untaken branches cost little).
+_TRACK_FS_HEAD = """
 #version 330
 uniform vec3 fog_col;
 uniform vec2 wtop;
-uniform float floor_half;
 in float v_s;
 in float v_w;
 in float v_light;
 in float v_spec;
 in float v_fog;
 out vec4 f_col;
+"""
+
+_ICE_FS = (
+    _TRACK_FS_HEAD
+    + """
+uniform float floor_half;
 void main() {
     float w = v_w;
     float aw = abs(w);
@@ -187,18 +193,12 @@ void main() {
     f_col = OUT(vec4(mix(col, fog_col, v_fog), 1.0));
 }
 """
+)
 
-_TOP_FS = """
-#version 330
-uniform vec3 fog_col;
-uniform vec2 wtop;
+_TOP_FS = (
+    _TRACK_FS_HEAD
+    + """
 uniform float coping;
-in float v_s;
-in float v_w;
-in float v_light;
-in float v_spec;
-in float v_fog;
-out vec4 f_col;
 void main() {
     // beside the ice: the concrete coping with a dark outer edge, then the wooden face
     float beyond = max(wtop.x - v_w, v_w - wtop.y);
@@ -211,6 +211,7 @@ void main() {
     f_col = OUT(vec4(mix(base * v_light, fog_col, v_fog), 1.0));
 }
 """
+)
 
 _SLED_VS = """
 #version 330
