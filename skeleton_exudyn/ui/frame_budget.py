@@ -1,11 +1,12 @@
 """The render scale of the next picture, chosen before it is drawn (no OpenGL here).
 
 A software rasteriser's picture costs about ``p(scale) + k n`` ms of wall time: a part
-that grows with the pixels drawn (llvmpipe's per-pixel work, the read-back, the scale to
-the window) and a part per triangle of the track window (the vertex work, the window's
-upload), ``n`` triangles. The triangles of the next picture are known before it is drawn
-(the window is picked and culled first), so the scale can be lowered *before* a picture
-that would miss the budget, instead of after a run of slow pictures.
+that grows with the pixels drawn (llvmpipe's per-pixel work, the read-back), a part that
+does not (the scale to the window, the blit, Python's part) and a part per triangle of the
+track window (the vertex work, the window's upload), ``n`` triangles. The triangles of the
+next picture are known before it is drawn (the window is picked and culled first), so the
+scale can be lowered *before* a picture that would miss the budget, instead of after a run
+of slow pictures.
 
 :class:`ScalePicker` keeps, per scale, an estimate of ``p`` (the median of ``cost - k n``
 over the last pictures at that scale) and estimates ``k`` from how the cost follows the
