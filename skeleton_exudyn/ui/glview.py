@@ -67,7 +67,7 @@ _SKY_FS = """
 #version 330
 in vec3 v_col;
 out vec4 f_col;
-void main() { f_col = vec4(v_col, 1.0); }
+void main() { f_col = OUT(vec4(v_col, 1.0)); }
 """
 
 
@@ -123,7 +123,8 @@ out float v_light;
 out float v_spec;
 out float v_fog;
 void main() {
-    // lighting per vertex (Gouraud): the fragments only pick the material
+    // lighting per vertex (Gouraud): the fragments only pick the material. Powers as
+    // products (llvmpipe's pow is an exp2 and a log2 polynomial per vertex)
     vec3 n = normalize(in_nrm);
     vec3 V = eye - in_pos;
     float d = length(V);
@@ -133,64 +134,84 @@ void main() {
     float fill = max(dot(n, -sun), 0.0);  // light the sky and the snow throw back
     v_light = 0.60 + 0.16 * (0.5 + 0.5 * n.z) + 0.32 * diff + 0.10 * fill;
     vec3 H = normalize(sun + V);
-    float fres = pow(1.0 - max(dot(n, V), 0.0), 5.0);
-    v_spec = 0.45 * pow(max(dot(n, H), 0.0), 60.0) + 0.25 * fres;
-    v_fog = 0.85 * pow(clamp(d / fog_dist, 0.0, 1.0), 1.6);
+    float g = 1.0 - max(dot(n, V), 0.0);
+    float g2 = g * g;
+    float h = max(dot(n, H), 0.0);
+    h *= h; h *= h; h *= h; h *= h; h *= h; h *= h;  // ^64: the sun's glint
+    v_spec = 0.45 * h + 0.25 * g2 * g2 * g;  // and Schlick's Fresnel, ^5
+    float f = clamp(d / fog_dist, 0.0, 1.0);
+    v_fog = 0.85 * f * sqrt(f);
     v_s = in_s; v_w = in_w;
     gl_Position = mvp * vec4(in_pos, 1.0);
 }
 """
 
-_TRACK_FS = """
+# Two fragment shaders for the track, one per draw (the window's triangles come ice first,
+# then the wall tops and outer faces: TrackGeometry.window_parts), so the ice's pixels (most
+# of the picture) do not carry the concrete's and the wood's code, nor those the ice's.
+# Measured with the three-wave pattern and the vertex shader's products: 2-12 % less CPU
+# per picture (the split alone measured 2-5 %: the untaken branches cost little).
+_TRACK_FS_HEAD = """
 #version 330
 uniform vec3 fog_col;
 uniform vec2 wtop;
-uniform float floor_half;
-uniform float coping;
 in float v_s;
 in float v_w;
 in float v_light;
 in float v_spec;
 in float v_fog;
 out vec4 f_col;
+"""
+
+_ICE_FS = (
+    _TRACK_FS_HEAD
+    + """
+uniform float floor_half;
 void main() {
     float w = v_w;
-    float beyond = max(wtop.x - w, w - wtop.y);
-    vec3 base;
-    float gloss = 0.0;
-    if (beyond > 0.0) {
-        if (beyond < coping) {
-            base = (beyond > coping - 0.05) ? vec3(0.15, 0.20, 0.45) : vec3(0.58, 0.57, 0.55);
-        } else {
-            base = fract(v_s / 2.0) < 0.5 ? vec3(0.36, 0.25, 0.16) : vec3(0.30, 0.21, 0.13);
-        }
-    } else {
-        float aw = abs(w);
-        // ice: runner streaks along the track and patches, fixed to (s, w) so they stream
-        // past; triangle waves (fract) at incommensurate rates: a texture lookup costs the
-        // software rasteriser twice as much. Faded out with the fog (no shimmer far away).
-        float st = abs(fract(w * 9.7 + 0.35 * abs(fract(v_s * 0.043) - 0.5)) - 0.5)
-                 + abs(fract(w * 23.3 + v_s * 0.011) - 0.5)
-                 + abs(fract(v_s * 0.61 + w * 2.9) - 0.5) * 0.8
-                 + abs(fract(v_s * 2.3 - w * 5.1) - 0.5) * 0.5;
-        base = vec3(0.86, 0.91, 0.97) * (1.0 + (st - 0.7) * 0.11 * (1.0 - v_fog));
-        gloss = 1.0;
-        float top = (w < 0.0 ? -wtop.x : wtop.y) - aw;  // m below the wall top, along w
-        float m = fract(v_s / 10.0);
-        if (aw > floor_half) {
-            base *= vec3(0.84, 0.90, 1.0);
-            if (m < 0.04 && top < 0.45 && top > 0.08) {
-                base = (fract(v_s / 50.0) < 0.2) ? vec3(0.85, 0.15, 0.15) : vec3(0.10, 0.25, 0.70);
-            }
-        } else if (m < 0.012) {
-            base *= vec3(0.80, 0.87, 1.0);  // faint bars across the floor every 10 m
-        }
-        if (top < 0.05) { base = vec3(0.12, 0.14, 0.35); gloss = 0.2; }  // painted lip
+    float aw = abs(w);
+    // ice: runner streaks along the track (coarse, wavering, and fine) and patches that
+    // stream past, fixed to (s, w); triangle waves (fract) at incommensurate rates: a
+    // texture lookup costs the software rasteriser twice as much. Three waves (a fourth,
+    // 1.6 m patches, cost 4-8 % of a picture and did not show). Faded out with the fog
+    // (no shimmer far away).
+    vec3 ph = vec3(w * 9.7 + 0.35 * abs(fract(v_s * 0.043) - 0.5), w * 23.3 + v_s * 0.011,
+                   v_s * 2.3 - w * 5.1);
+    float st = dot(abs(fract(ph) - 0.5), vec3(1.0, 1.0, 0.9));
+    vec3 base = vec3(0.86, 0.91, 0.97) * (1.0 + (st - 0.7) * 0.11 * (1.0 - v_fog));
+    float top = (w < 0.0 ? -wtop.x : wtop.y) - aw;  // m below the wall top, along w
+    float m = fract(v_s * 0.1);
+    bool wall = aw > floor_half;
+    // bluer walls; faint bars across the floor every 10 m
+    base *= wall ? vec3(0.84, 0.90, 1.0) : (m < 0.012 ? vec3(0.80, 0.87, 1.0) : vec3(1.0));
+    if (wall && m < 0.04 && top < 0.45 && top > 0.08) {  // wall markers, red every 50 m
+        base = (fract(v_s * 0.02) < 0.2) ? vec3(0.85, 0.15, 0.15) : vec3(0.10, 0.25, 0.70);
     }
-    vec3 col = base * v_light + gloss * v_spec * vec3(0.80, 0.86, 0.95);
-    f_col = vec4(mix(col, fog_col, v_fog), 1.0);
+    bool lip = top < 0.05;  // the painted lip
+    vec3 col = lip ? vec3(0.12, 0.14, 0.35) * v_light + 0.2 * v_spec * vec3(0.80, 0.86, 0.95)
+                   : base * v_light + v_spec * vec3(0.80, 0.86, 0.95);
+    f_col = OUT(vec4(mix(col, fog_col, v_fog), 1.0));
 }
 """
+)
+
+_TOP_FS = (
+    _TRACK_FS_HEAD
+    + """
+uniform float coping;
+void main() {
+    // beside the ice: the concrete coping with a dark outer edge, then the wooden face
+    float beyond = max(wtop.x - v_w, v_w - wtop.y);
+    vec3 base;
+    if (beyond < coping) {
+        base = (beyond > coping - 0.05) ? vec3(0.15, 0.20, 0.45) : vec3(0.58, 0.57, 0.55);
+    } else {
+        base = fract(v_s / 2.0) < 0.5 ? vec3(0.36, 0.25, 0.16) : vec3(0.30, 0.21, 0.13);
+    }
+    f_col = OUT(vec4(mix(base * v_light, fog_col, v_fog), 1.0));
+}
+"""
+)
 
 _SLED_VS = """
 #version 330
@@ -219,7 +240,7 @@ void main() {
     vec3 base = tint.a < 1.0 ? tint.rgb : v_col;
     float diff = max(dot(n, sun), 0.0);
     vec3 col = base * (0.35 + 0.2 * (0.5 + 0.5 * n.z) + 0.55 * diff);
-    f_col = vec4(col, tint.a);
+    f_col = OUT(vec4(col, tint.a));
 }
 """
 
@@ -245,10 +266,35 @@ out vec4 f_col;
 void main() {
     vec3 col = texture(atlas, v_uv).rgb;
     float d = length(eye - v_pos);
-    float f = 0.85 * pow(clamp(d / fog_dist, 0.0, 1.0), 1.6);
-    f_col = vec4(mix(col, fog_col, f), 1.0);
+    float f = clamp(d / fog_dist, 0.0, 1.0);
+    f = 0.85 * f * sqrt(f);  // the track's fog (its vertex shader)
+    f_col = OUT(vec4(mix(col, fog_col, f), 1.0));
 }
 """
+
+
+# SDL's usual window layout, XRGB8888: 32 bit, in memory blue, green, red, unused. When the
+# window has it, every fragment shader writes its colour in that order (OUT), so the read-back
+# lands in the window's surface as it is: at render scale 1 straight into the window, below
+# it into a surface of the window's layout scaled into the window; no per-pixel conversion
+# in a blit (0.5-0.9 ms at 1280x720, measured)
+WINDOW_MASKS = (0xFF0000, 0xFF00, 0xFF)
+
+
+def window_layout(surface: pygame.Surface | None) -> bool:
+    """Whether ``surface`` is 32-bit XRGB/ARGB8888 with rows packed (no padding)."""
+    return (
+        surface is not None
+        and surface.get_bitsize() == 32
+        and tuple(surface.get_masks()[:3]) == WINDOW_MASKS
+        and surface.get_pitch() == 4 * surface.get_width()
+    )
+
+
+def _fs(source: str, bgra: bool) -> str:
+    """A fragment shader with its output order (``OUT``): blue first when ``bgra``."""
+    out = "#define OUT(c) (c).bgra\n" if bgra else "#define OUT(c) (c)\n"
+    return source.replace("#version 330\n", "#version 330\n" + out, 1)
 
 
 def _f32(m: np.ndarray) -> bytes:
@@ -330,13 +376,20 @@ class GLRenderer:
         self._drawn = 0
         # sums over the pictures drawn: render scale, triangles, CPU ms, wall ms per stage
         self._sums = np.zeros(3 + len(STAGES))
+        self._scale_counts: dict[float, int] = {}  # pictures drawn at each scale
         self.stage_ms: dict[str, float] = {}
-        self._sky = gl.program(vertex_shader=_SKY_VS, fragment_shader=_SKY_FS)
+        # the window's layout (a window open before the renderer is made): see WINDOW_MASKS
+        self._window = pygame.display.get_surface()
+        self.bgra = window_layout(self._window)
+        bgra = self.bgra
+        self._clear = GROUND[::-1] if bgra else GROUND
+        self._sky = gl.program(vertex_shader=_SKY_VS, fragment_shader=_fs(_SKY_FS, bgra))
         dome = sky_dome()
         self._sky_vao = gl.vertex_array(
             self._sky, [(gl.buffer(dome.tobytes()), "3f 3f", "in_dir", "in_col")]
         )
-        self._track = gl.program(vertex_shader=_TRACK_VS, fragment_shader=_TRACK_FS)
+        self._track = gl.program(vertex_shader=_TRACK_VS, fragment_shader=_fs(_ICE_FS, bgra))
+        self._track_top = gl.program(vertex_shader=_TRACK_VS, fragment_shader=_fs(_TOP_FS, bgra))
         self._track_vbo = None
         self._max_verts = 0
         self.cull = True  # draw only the sections the camera can see
@@ -344,7 +397,9 @@ class GLRenderer:
         self._max_tris = 0
         self._track_ibo = None
         self._track_vao = None
-        self._sled = gl.program(vertex_shader=_SLED_VS, fragment_shader=_SLED_FS)
+        self._top_vao = None
+        self._n_ice = 0
+        self._sled = gl.program(vertex_shader=_SLED_VS, fragment_shader=_fs(_SLED_FS, bgra))
         mesh = sled_mesh()
         self._sled_vao = gl.vertex_array(
             self._sled, [(gl.buffer(mesh.tobytes()), "3f 3f 3f", "in_pos", "in_nrm", "in_col")]
@@ -358,7 +413,7 @@ class GLRenderer:
                 self._sled,
                 [(gl.buffer(strips.tobytes()), "3f 3f 3f", "in_pos", "in_nrm", "in_col")],
             )
-        self._sign = gl.program(vertex_shader=_SIGN_VS, fragment_shader=_SIGN_FS)
+        self._sign = gl.program(vertex_shader=_SIGN_VS, fragment_shader=_fs(_SIGN_FS, bgra))
         self._sign_vao, self._atlas = self._make_signs()
         self._set_static_uniforms(floor_half_width)
         self.upload_ms = 0.0
@@ -390,13 +445,13 @@ class GLRenderer:
 
     # -- set-up -------------------------------------------------------------------------
     def _set_static_uniforms(self, floor_half: float) -> None:
-        t = self._track
-        t["sun"].value = tuple(SUN)
-        t["fog_col"].value = FOG
-        t["fog_dist"].value = self.view_ahead
-        t["wtop"].value = self.geometry.w_top
-        t["floor_half"].value = floor_half
-        t["coping"].value = COPING
+        for t in (self._track, self._track_top):
+            t["sun"].value = tuple(SUN)
+            t["fog_col"].value = FOG
+            t["fog_dist"].value = self.view_ahead
+            t["wtop"].value = self.geometry.w_top
+        self._track["floor_half"].value = floor_half
+        self._track_top["coping"].value = COPING
         self._sled["sun"].value = tuple(SUN)
         self._sign["fog_col"].value = FOG
         self._sign["fog_dist"].value = self.view_ahead
@@ -487,23 +542,28 @@ class GLRenderer:
         self._max_tris = int(tris * 1.1) + 64
         self._max_verts = int(verts * 1.1) + 64
         if self._track_vao is not None:
-            for obj in (self._track_vao, self._track_ibo, self._track_vbo):
+            for obj in (self._track_vao, self._top_vao, self._track_ibo, self._track_vbo):
                 obj.release()
         self._track_vbo = gl.buffer(reserve=self._max_verts * 32, dynamic=True)
         self._track_ibo = gl.buffer(reserve=self._max_tris * 12, dynamic=True)
-        self._track_vao = gl.vertex_array(
-            self._track,
-            [(self._track_vbo, "3f 3f 1f 1f", "in_pos", "in_nrm", "in_s", "in_w")],
-            index_buffer=self._track_ibo,
-            index_element_size=4,
+        # the ice and the wall tops / outer faces: the same buffers, a shader each
+        self._track_vao, self._top_vao = (
+            gl.vertex_array(
+                prog,
+                [(self._track_vbo, "3f 3f 1f 1f", "in_pos", "in_nrm", "in_s", "in_w")],
+                index_buffer=self._track_ibo,
+                index_element_size=4,
+            )
+            for prog in (self._track, self._track_top)
         )
         self.reallocs += 1
 
     def _upload_window(self, station: float, cam: Camera | None = None) -> int:
         """Write the track window around ``station`` into the dynamic buffers (only the
-        sections ``cam``, in the drawing frame, can see); returns its triangles."""
+        sections ``cam``, in the drawing frame, can see); returns its triangles (the ice's
+        first: :attr:`_n_ice` of them)."""
         t0 = time.perf_counter()
-        verts, tris = self.geometry.window(
+        verts, tris, self._n_ice = self.geometry.window_parts(
             station,
             behind=self.view_behind,
             ahead=self.view_ahead,
@@ -534,7 +594,8 @@ class GLRenderer:
         kind = kind or self.camera_name
         cam = self.camera(view, kind)
         local = self._local(cam)
-        vp = local.projection_matrix() @ local.view_matrix()
+        proj, view_m = local.projection_matrix(), local.view_matrix()
+        vp = proj @ view_m
         gl = self.ctx
         n = self._upload_window(view.s, local)
         if self.auto_scale:
@@ -543,22 +604,24 @@ class GLRenderer:
         fbo, size = self._target()[:2]
         fbo.use()
         gl.viewport = (0, 0, *size)
-        fbo.clear(*GROUND, 1.0, depth=1.0)
+        fbo.clear(*self._clear, 1.0, depth=1.0)
         gl.disable(mgl.CULL_FACE)
         gl.disable(mgl.BLEND)
         gl.enable(mgl.DEPTH_TEST)
         gl.depth_func = "<="
-        t = self._track
-        t["mvp"].write(_f32(vp))
-        t["eye"].value = tuple(local.eye)
+        for t in (self._track, self._track_top):
+            t["mvp"].write(_f32(vp))
+            t["eye"].value = tuple(local.eye)
 
         # the ice is seen from inside the track, the wall tops from above, the outer faces
         # from outside: each face from its own side only (the picture is flipped in y,
         # which turns the mesh's counter-clockwise winding clockwise)
         gl.front_face = "cw"
         gl.enable(mgl.CULL_FACE)
-        if n:
-            self._track_vao.render(vertices=3 * n)
+        if self._n_ice:
+            self._track_vao.render(vertices=3 * self._n_ice)
+        if n > self._n_ice:
+            self._top_vao.render(vertices=3 * (n - self._n_ice), first=3 * self._n_ice)
         gl.disable(mgl.CULL_FACE)
         self.triangles_drawn = n
         s = self._sign
@@ -577,9 +640,8 @@ class GLRenderer:
             self._draw_sled(vp, view.pos, view.quat, (1.0, 1.0, 1.0, 1.0))
         # the sky after the opaque parts, at the far plane: only the pixels nothing covers
         # run its shader
-        rot_only = local.view_matrix().copy()
-        rot_only[:3, 3] = 0.0
-        self._sky["vp_rot"].write(_f32(local.projection_matrix() @ rot_only))
+        view_m[:3, 3] = 0.0  # the rotation only
+        self._sky["vp_rot"].write(_f32(proj @ view_m))
         self._sky_vao.render()
         self.ghost_drawn = view.ghost_pos is not None and view.ghost_quat is not None
         if self.ghost_drawn:
@@ -593,8 +655,11 @@ class GLRenderer:
         return cam
 
     def _target(self, scale: float | None = None) -> tuple:
-        """(framebuffer, its size, RGBA read buffer, the surface on that buffer, window-size
-        surface or None) of render scale ``scale`` (None: the current one)."""
+        """(framebuffer, its size, RGBA read buffer or None, the surface the picture is read
+        into, window-size surface or None) of render scale ``scale`` (None: the current
+        one). In the window's layout (:attr:`bgra`) the picture is read into the surface's
+        own pixels (no buffer) and scaled straight into the window (no window-size
+        surface)."""
         scale = self.scale if scale is None else scale
         t = self._targets.get(scale)
         if t is None:
@@ -608,14 +673,20 @@ class GLRenderer:
                 depth_attachment=gl.depth_renderbuffer(size),
             )
             # read back as RGBA, the framebuffer's own layout (a plain copy; RGB costs the
-            # driver a conversion of every pixel), into a buffer that a surface made once
-            # shares; a scaled render is scaled into a window-size surface made once too
-            buf = bytearray(size[0] * size[1] * 4)
-            img = pygame.image.frombuffer(buf, size, "RGBX")
-            big = None if size == self.size else pygame.Surface(self.size, 0, img)
+            # driver a conversion of every pixel). In the window's layout (bgra): into a
+            # surface of that layout (buf None), or at the window's size into the window
+            # itself. Otherwise into a buffer that a surface made once shares, scaled into a
+            # window-size surface made once.
+            if self.bgra:
+                buf, big = None, None
+                img = pygame.Surface(size, 0, self._window)
+            else:
+                buf = bytearray(size[0] * size[1] * 4)
+                img = pygame.image.frombuffer(buf, size, "RGBX")
+                big = None if size == self.size else pygame.Surface(self.size, 0, img)
             fbo.use()
-            fbo.clear(*GROUND, 1.0, depth=1.0)
-            fbo.read_into(buf, components=4, alignment=1)  # the driver's first-use work now
+            fbo.clear(*self._clear, 1.0, depth=1.0)
+            self._read(fbo, img, buf)  # the driver's first-use work now
             t = self._targets[scale] = (fbo, size, buf, img, big)
         return t
 
@@ -624,13 +695,25 @@ class GLRenderer:
         """The framebuffer of the current render scale."""
         return self._target()[0]
 
+    @staticmethod
+    def _read(fbo, img: pygame.Surface, buf: bytearray | None) -> None:
+        """Read the framebuffer into ``buf``, or (None) into ``img``'s own pixels."""
+        if buf is not None:
+            fbo.read_into(buf, components=4, alignment=1)
+            return
+        pixels = img.get_buffer()  # locks img until released
+        try:
+            fbo.read_into(pixels, components=4, alignment=1)
+        finally:
+            del pixels
+
     def frame_rgb(self) -> np.ndarray:
-        """The framebuffer's picture, (height, width, 3) uint8, top row first (at the
+        """The framebuffer's picture, (height, width, 3) uint8 RGB, top row first (at the
         render scale's size)."""
-        fbo, size, buf, _, _ = self._target()
-        fbo.read_into(buf, components=4, alignment=1)
-        rgba = np.frombuffer(buf, dtype=np.uint8).reshape(size[1], size[0], 4)
-        return np.ascontiguousarray(rgba[:, :, :3])
+        fbo, size = self._target()[:2]
+        rgba = np.frombuffer(fbo.read(components=4, alignment=1), dtype=np.uint8)
+        rgba = rgba.reshape(size[1], size[0], 4)
+        return np.ascontiguousarray(rgba[:, :, 2::-1] if self.bgra else rgba[:, :, :3])
 
     def draw(self, surface: pygame.Surface, view: ViewState) -> None:
         """Paint the picture of ``view`` and the HUD onto ``surface`` (the window's size).
@@ -649,30 +732,46 @@ class GLRenderer:
         t1 = time.perf_counter()
         up = self.upload_ms * 1e-3
         fbo, size, buf, img, big = self._target()
-        fbo.read_into(buf, components=4, alignment=1)
+        # the window's layout and size: read or scale into it as it is
+        same = self.bgra and surface.get_size() == self.size and window_layout(surface)
+        straight = same and size == self.size
+        self._read(fbo, surface if straight else img, buf)
         t2 = time.perf_counter()
         self.gl_ms = (t2 - t0) * 1e3
-        if big is not None:
-            pygame.transform.scale(img, self.size, big)
-            img = big
-        surface.blit(img, (0, 0))
+        if not straight:
+            if same:
+                pygame.transform.scale(img, self.size, surface)  # the same layout
+            else:
+                if big is not None:
+                    pygame.transform.scale(img, self.size, big)
+                    img = big
+                elif size != self.size:
+                    img = pygame.transform.scale(img, self.size)
+                surface.blit(img, (0, 0))
         t3 = time.perf_counter()
         cost = (time.process_time() - c0) * 1e3
         if self.auto_scale:
             # wall time: what the frame budget is made of, stretched when the machine is
             # shared (a lower scale then also takes less of the others' cores)
-            self.picker.observe(self.scale, self.triangles_drawn, (t3 - t0) * 1e3)
+            # the wait for the rasteriser and the read-back grow with the pixels; the rest
+            # (window, vertex work, scale to the window, blit) does not
+            self.picker.observe(
+                self.scale, self.triangles_drawn, (t3 - t0) * 1e3, pixel_ms=(t2 - t1) * 1e3
+            )
         self.hud.draw(surface, view, self.camera_name, show_map=self.show_map)
         t4 = time.perf_counter()
         stages = np.array([up, t1 - t0 - up, t2 - t1, t3 - t2, t4 - t3]) * 1e3
         self.stage_ms = dict(zip(STAGES, stages.tolist(), strict=True))
         self._drawn += 1
         self._sums += np.concatenate([[self.scale, self.triangles_drawn, cost], stages])
+        self._scale_counts[self.scale] = self._scale_counts.get(self.scale, 0) + 1
 
     def stats(self) -> dict[str, Any]:
         """What the pictures drawn so far cost: mean render scale, triangles and CPU ms of
-        the 3D picture (render and read back, without the HUD), and the wall ms of each
-        stage of :meth:`draw` (``<stage>_ms_mean``)."""
+        the 3D picture (render and read back, without the HUD), the wall ms of each stage
+        of :meth:`draw` (``<stage>_ms_mean``), and the share of pictures drawn at each
+        resolution (``render_sizes``, "WxH": share; below the window's size at a render
+        scale under 1, then scaled up to it)."""
         mean = self._sums / max(self._drawn, 1)
         out = {
             "view": "gl",
@@ -681,6 +780,11 @@ class GLRenderer:
             "render_cpu_ms_mean": float(mean[2]),
             "track_buffer_reallocs": self.reallocs,
             "render_scale_changes": self.scale_changes,
+            # the picture's own resolution (before the scale to the window): share of pictures
+            "render_sizes": {
+                "x".join(map(str, self._target(sc)[1])): round(k / max(self._drawn, 1), 4)
+                for sc, k in sorted(self._scale_counts.items(), reverse=True)
+            },
         }
         out.update({f"{k}_ms_mean": float(v) for k, v in zip(STAGES, mean[3:], strict=True)})
         return out
