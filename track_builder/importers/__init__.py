@@ -93,6 +93,7 @@ def import_descents(
     finish_elevation: float | None = None,
     length: float | None = None,
     preview: str | Path | None = None,
+    progress: bool = True,
     force: bool = False,
 ) -> dict:
     """Estimate a track from recorded descents (IMU CSVs + the timing CSV, see
@@ -111,6 +112,7 @@ def import_descents(
         start_elevation=start_elevation,
         finish_elevation=finish_elevation,
         length=length,
+        progress=progress,
     )
     plan, rep, fused = fit["plan"], fit["report"], fit["fused"]
     est_path = out.with_name(out.stem + "_estimates.csv")
@@ -121,8 +123,10 @@ def import_descents(
         "sha256": [d.sha256 for d in ds],
         "timing": Path(timing).name,
         "estimates": est_path.name,
-        "plan": "fused descents (IMU + timing, RTS smoother) fitted as straights, clothoids "
-        "and arcs (track_builder.importers.descents, linefit)",
+        "plan": "fused descents (IMU + timing, RTS smoother; the tilt mapped on the fitted "
+        "curves' blended sections in a second pass) fitted as straights, clothoids and arcs "
+        "on the timing-anchored stations, to the points and the curvature "
+        "(track_builder.importers.descents, linefit.fit_plan_anchored)",
         "elevation": (
             "the strapdown velocity's vertical, integrated, "
             + (

@@ -86,7 +86,7 @@ def import_cloud(
             path.name, "(points)", "a track surface with a floor and two side walls", "none found"
         )
     st = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(centres[:, :2], axis=0), axis=1))])
-    plan = fit_plan(st, centres[:, :2], noise=0.01)
+    plan = fit_plan(st, centres[:, :2], noise=0.01, progress=progress)
     s0, s1 = plan.station0, plan.station0 + plan.length
     knots, zt, rz = fit_elevation(plan.stations, centres[:, 2], s0, s1, 5.0)
     curves = [

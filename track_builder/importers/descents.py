@@ -57,7 +57,10 @@ Method (per descent, then fused)
    that gives the lateral offset and the height on the wall. The tilt's sign says which
    wall: a sled tilted to the left rides on the right wall. Below ``FLOOR_TILT`` the offset
    fades linearly to 0 (on the flat floor the tilt does not say where the sled is across
-   it, within +-0.625 m).
+   it, within +-0.625 m). Second pass (after step 6): through the fitted curves' clothoids
+   the builder blends the curve's bowl with the straight's section (b = smoothstep(|kappa|
+   R)); the tilt is then mapped on that blended section at each row's station (a 45 degree
+   tilt lies 0.84 m from the line at b = 0.25, 1.38 m on the bowl), and steps 2-6 re-run.
 4. The profile line: the sled's path (the smoothed velocity, integrated) less its offset in
    the section and its reference point's height above the ice (``imu_height``), both from
    the tilt-corrected attitude.
@@ -67,8 +70,11 @@ Method (per descent, then fused)
    tilted to it (the accelerometer offset's pitch error grows linearly along the track);
    the mean is the estimate, the spread over descents over sqrt(n) its uncertainty.
 6. The fused line, smoothed over ``SMOOTH`` m, fitted as the builder's straights,
-   clothoids and arcs and an elevation table (:mod:`track_builder.importers.linefit`, the
-   alignment importer's fit); the curves are first found on the gyro's curvature (yaw rate
+   clothoids and arcs and an elevation table (:func:`.linefit.fit_plan_anchored`): on the
+   fused stations as they are (the timing points anchor them, so they hold every piece's
+   length; re-projecting them, as a survey's fit does, let the curves come out 4-7 % too
+   tight and 7 m short), to the line's points and to its own curvature (soft-L1 both);
+   the curves are first found on the gyro's curvature (yaw rate
    over the station's rate, fused; stretches turning less than ``MIN_CURVE_TURN`` are none),
    not on the line's own, where the offset's error in the clothoids (where the real section
    eases) shows as short extra curves; the line is continued straight ``EXTEND`` m beyond the data
@@ -97,6 +103,7 @@ from pathlib import Path
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
+from tqdm import tqdm
 
 from ..errors import TrackSpecError
 from .descentcsv import read_descent, read_timing
@@ -111,6 +118,10 @@ KAPPA_SMOOTH = 1.5  # m, Gaussian smoothing of the gyro's curvature for the segm
 MIN_CURVE_TURN = math.radians(10.0)
 FIT_STEP = 2.0  # m between the points the line is fitted to
 FIT_NOISE = 0.2  # m, scale of the fit's soft-L1 loss (the fused line's error scale)
+FIT_KAPPA_NOISE = 2e-3  # 1/m, scale of the curvature residuals' soft-L1 loss
+# m: the Gaussian blur of the line's curvature (SMOOTH, then smoothed_curvature's 2 m on
+# the points and 1.5 m on the curvature, added in quadrature), applied to the model's
+KAPPA_BLUR = math.sqrt(SMOOTH**2 + 2.0**2 + 1.5**2)
 MERGE_GAP = 15.0  # m: curving runs of one sign closer than this are one curve (a clothoid)
 WALL_MARGIN = 0.5  # m above the highest point a descent reached
 
@@ -186,6 +197,61 @@ def curve_parts(plan, fused: dict[str, np.ndarray]) -> list[dict]:
     return out
 
 
+def section_blend(plan, step: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """(stations m, blend b) of a fitted plan: the builder's blend of a curve's section with
+    the straight's through its clothoids, b = smoothstep(|kappa| R) (:mod:`..assembly`)."""
+    from ..banking import smoothstep
+    from .linefit import curvature_knots
+
+    sk, kk = curvature_knots(plan.station0, list(plan.straights), list(plan.curves))
+    s = np.arange(plan.station0, plan.station0 + plan.length + step, step)
+    kappa = np.abs(np.interp(s, sk, kk))
+    radius = np.zeros_like(s)  # the radius of the curve each station lies in
+    a = plan.station0
+    for j, c in enumerate(plan.curves):
+        a += plan.straights[j]
+        radius[(s >= a) & (s <= a + c.length)] = 1.0 / abs(c.kappa)
+        a += c.length
+    return s, smoothstep(kappa * radius)
+
+
+def _fit_line(fused: dict[str, np.ndarray], progress: bool) -> tuple:
+    """(stations, points, PlanFit): the fused line extended, smoothed, thinned to FIT_STEP and
+    fitted as straights, clothoids and arcs on its anchored stations (step 6)."""
+    from .linefit import fit_plan_anchored, smoothed_curvature
+
+    # continued straight 4 SMOOTH further for the smoothing, cut after it: the stations are
+    # anchored, and smoothing a straight's end against a repeated end point would pull it in
+    pad = int(round(4 * SMOOTH / GRID_STEP))
+    g, p = _extend(fused["station"], fused["xyz"], EXTEND + pad * GRID_STEP)
+    # the fused line's wiggles shorter than a few metres (the offset's error where a
+    # clothoid's section eases between the floor and the bowl) would read as short curves
+    p = gaussian_filter1d(p, SMOOTH / GRID_STEP, axis=0, mode="nearest")[pad:-pad]
+    g = g[pad:-pad]
+    # the line's own curvature (smoothed 2 m on the points, 1.5 m on the curvature: the
+    # model's is blurred by the same, KAPPA_BLUR)
+    sk, _, kl = smoothed_curvature(g, p[:, :2])
+    # every FIT_STEP m (the fit's cost grows with the points; 2 m as a survey's)
+    take = max(int(round(FIT_STEP / GRID_STEP)), 1)
+    g, p = np.append(g[:-1:take], g[-1]), np.vstack([p[:-1:take], p[-1:]])
+    # the curves are found on the gyro's curvature (the line's own would show the offset's
+    # error as short extra curves), then fitted to the line's points and curvature
+    kappa = gaussian_filter1d(fused["kappa"], KAPPA_SMOOTH / GRID_STEP, mode="nearest")
+    kappa = _without_small_turns(fused["station"], kappa)
+    plan = fit_plan_anchored(
+        g,
+        p[:, :2],
+        (sk, kl),
+        noise=FIT_NOISE,
+        kappa_noise=FIT_KAPPA_NOISE,
+        kappa_blur=KAPPA_BLUR,
+        merge_gap=MERGE_GAP,
+        kappa=(fused["station"], kappa),
+        progress=progress,
+    )
+    return g, p, plan
+
+
 def fit_descents(
     paths: list[str | Path],
     timing: str | Path,
@@ -194,11 +260,11 @@ def fit_descents(
     finish_elevation: float | None = None,
     length: float | None = None,
     imu_height: float = IMU_HEIGHT,
+    progress: bool = False,
 ) -> dict:
     """Read, smooth, fuse and fit: {"descents", "estimates", "fused", "plan", "table",
-    "curves", "report"} (m, m/s)."""
+    "curves", "report"} (m, m/s); ``progress``: bars on stderr."""
     from .alignment import fit_elevation
-    from .linefit import fit_plan
 
     descents = read_timing(timing, [read_descent(p) for p in paths])
     names = [d.name for d in descents]
@@ -215,33 +281,35 @@ def fit_descents(
                 f"the first and last timing points {length:g} m apart (--length)",
                 f"{span:g} m",
             )
-    ests = [smooth_descent(d, imu_height=imu_height) for d in descents]
     first = (all_marks[0][0], all_marks[0][1], 0.0)
     last = (all_marks[-1][0], all_marks[-1][1], 0.0)
+    bar = tqdm(total=2 * len(descents) + 2, desc="descents", unit=" step", disable=not progress)
+
+    def smoothed(d, **kw):
+        e = smooth_descent(d, imu_height=imu_height, **kw)
+        bar.update()
+        return e
+
+    ests = [smoothed(d) for d in descents]
     fused = fuse(
-        ests,
-        (first, last),
-        start_elevation=start_elevation,
-        finish_elevation=finish_elevation,
+        ests, (first, last), start_elevation=start_elevation, finish_elevation=finish_elevation
     )
     if len(fused["station"]) < 20:
         raise TrackSpecError(
             "(descents)", "station", "descents that share at least 20 m of track", len(fused)
         )
-    g, p = _extend(fused["station"], fused["xyz"], EXTEND)
-    # the fused line's wiggles shorter than a few metres (the offset's error where a
-    # clothoid's section eases between the floor and the bowl) would read as short curves
-    p = gaussian_filter1d(p, SMOOTH / GRID_STEP, axis=0, mode="nearest")
-    # every FIT_STEP m (the fit's cost grows with the points; 2 m as a survey's)
-    take = max(int(round(FIT_STEP / GRID_STEP)), 1)
-    g, p = np.append(g[:-1:take], g[-1]), np.vstack([p[:-1:take], p[-1:]])
-    # the curves are found on the gyro's curvature (the line's own would show the offset's
-    # error as short extra curves), then fitted to the line's points
-    kappa = gaussian_filter1d(fused["kappa"], KAPPA_SMOOTH / GRID_STEP, mode="nearest")
-    kappa = _without_small_turns(fused["station"], kappa)
-    plan = fit_plan(
-        g, p[:, :2], noise=FIT_NOISE, merge_gap=MERGE_GAP, kappa=(fused["station"], kappa)
+    g, p, plan = _fit_line(fused, progress)
+    bar.update()
+    # second pass: the tilt mapped to a place on the section the fitted curves give each
+    # station (in the clothoids the builder blends the curve's bowl with the straight's)
+    bs, bb = section_blend(plan)
+    ests = [smoothed(d, blend=(e["s"], bs, bb)) for d, e in zip(descents, ests, strict=True)]
+    fused = fuse(
+        ests, (first, last), start_elevation=start_elevation, finish_elevation=finish_elevation
     )
+    g, p, plan = _fit_line(fused, progress)
+    bar.update()
+    bar.close()
     s0, s1 = plan.station0, plan.station0 + plan.length
     knots, zt, rz = fit_elevation(plan.stations, p[:, 2], s0, s1, robust=False)
     curves = curve_parts(plan, fused)

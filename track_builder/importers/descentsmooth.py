@@ -7,7 +7,7 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..sections import parametric_section, section_u, wall_inclination
+from ..sections import parametric_section, section_u, standard_section, wall_inclination
 from .descentcsv import Descent, G
 
 FLOOR_TILT = math.radians(10.0)  # below it the offset fades to 0 (the floor)
@@ -37,10 +37,16 @@ SLIP_EVERY = 0.1
 X_S, X_V, X_DX, X_DY, X_O, X_ONE = 0, 1, 4, 5, 6, 9
 
 
-def _wall_lookup() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(inclination rad, lateral distance from the line m, height m) up one parametric wall
-    (wall height >= 1.6 m: the same 1 m bowl; up to the vertical)."""
-    sec = parametric_section(25.0, 25.0, 3.0, "left")  # outer wall on the right
+BLEND_STEPS = 11  # tables of the clothoids' blended sections, b = 0, 0.1, ..., 1
+
+
+def _wall_lookup(b: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(inclination rad, lateral distance from the line m, height m) up one wall of the
+    builder's section ``(1 - b) standard + b curve`` (:mod:`track_builder.assembly`: the
+    clothoids' blend; b = 1 the parametric curve wall, for wall heights >= 1.6 m the same
+    1 m bowl), up to the vertical."""
+    curve = parametric_section(25.0, 25.0, 3.0, "left")  # outer wall on the right
+    sec = (1.0 - b) * standard_section() + b * curve
     u = section_u(sec)
     um, ang = wall_inclination(sec, "right", u)
     idx = np.arange(len(sec) // 2 - 1, -1, -1)
@@ -79,15 +85,34 @@ def attitude(d: Descent) -> tuple[Rotation, np.ndarray]:
     return Rotation.from_quat(q), bg
 
 
-def _wall_position(ez: np.ndarray, left: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _wall_position(
+    ez: np.ndarray, left: np.ndarray, blend: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """(lateral offset u m, + left; height on the wall m) of the sled from the tilt of its
-    z' axis across the track (:mod:`.descents`, step 3)."""
+    z' axis across the track (:mod:`.descents`, step 3); ``blend`` (n,): the section's
+    blend b under each row (None: the curve's section everywhere)."""
     tilt = np.arctan2(np.einsum("ij,ij->i", ez, left), ez[:, 2])
-    ang, wy, wz = _wall_lookup()
     a = np.abs(tilt)
+    if blend is None:
+        ang, wy, wz = _wall_lookup()
+        y, z = np.interp(a, ang, wy), np.interp(a, ang, wz)
+    else:
+        # linear between the two tables of the blends either side of each row's b
+        bs = np.linspace(0.0, 1.0, BLEND_STEPS)
+        ys = np.empty((BLEND_STEPS, len(a)))
+        zs = np.empty((BLEND_STEPS, len(a)))
+        for k, b in enumerate(bs):
+            ang, wy, wz = _wall_lookup(float(b))
+            ys[k], zs[k] = np.interp(a, ang, wy), np.interp(a, ang, wz)
+        f = np.clip(blend, 0.0, 1.0) * (BLEND_STEPS - 1)
+        k0 = np.minimum(f.astype(int), BLEND_STEPS - 2)
+        w1 = f - k0
+        rows = np.arange(len(a))
+        y = (1 - w1) * ys[k0, rows] + w1 * ys[k0 + 1, rows]
+        z = (1 - w1) * zs[k0, rows] + w1 * zs[k0 + 1, rows]
     # on the floor the offset fades to 0 below FLOOR_TILT (the flat floor gives no tilt)
     fade = np.clip(a / FLOOR_TILT, 0.0, 1.0)
-    return -np.sign(tilt) * np.interp(a, ang, wy) * fade, np.interp(a, ang, wz) * fade
+    return -np.sign(tilt) * y * fade, z * fade
 
 
 def _left(ex: np.ndarray) -> np.ndarray:
@@ -101,10 +126,19 @@ def _cross_matrix(a: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
 
 
-def smooth_descent(d: Descent, *, imu_height: float = IMU_HEIGHT) -> dict[str, np.ndarray]:
+def smooth_descent(
+    d: Descent,
+    *,
+    imu_height: float = IMU_HEIGHT,
+    blend: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+) -> dict[str, np.ndarray]:
     """Estimate one descent from time 0 on: time, station s and its sigma, speed v and its
     sigma, the line point under the sled (n, 3) in the descent's frame, the sled's lateral
-    offset u (+ left) and height on the wall, all m, m/s (:mod:`.descents`, steps 1-4)."""
+    offset u (+ left) and height on the wall, all m, m/s (:mod:`.descents`, steps 1-4).
+
+    ``blend`` = (the rows' stations from a first estimate, m; stations m; the section's blend
+    b there): the tilt is mapped to a place on the blended section of the clothoids
+    (:func:`_wall_lookup`) instead of the curve's own everywhere."""
     from filterpy.kalman import KalmanFilter
 
     rot, bg = attitude(d)
@@ -118,7 +152,11 @@ def smooth_descent(d: Descent, *, imu_height: float = IMU_HEIGHT) -> dict[str, n
     hdir = np.column_stack([left[:, 1], -left[:, 0], np.zeros(len(t))])  # heading, horizontal
     # the station's rate follows the IMU's own lateral offset: the wall's under it, plus its
     # height above the ice along z' (on a wall, towards the track's inside)
-    u, _ = _wall_position(ez, left)
+    b_rows = None
+    if blend is not None:
+        rows_s, bs, bb = blend
+        b_rows = np.interp(rows_s, bs, bb)
+    u, _ = _wall_position(ez, left, b_rows)
     u = u + imu_height * np.einsum("ij,ij->i", ez, left)
     yaw_rate = np.einsum("ijk,ik->ij", m, w)[:, 2]
     # specific force, world frame (estimated attitude): a row's mean force over the step to
@@ -215,7 +253,7 @@ def smooth_descent(d: Descent, *, imu_height: float = IMU_HEIGHT) -> dict[str, n
     ex = ex - np.cross(tilt_err, ex)
     ez = ez - np.cross(tilt_err, ez)
     left = _left(ex)
-    u, hw = _wall_position(ez, left)
+    u, hw = _wall_position(ez, left, b_rows)
     # the sled's path: its velocity integrated; the line point: less its offset in the
     # section (lateral u, height on the wall) and its reference point's height above the ice
     p = np.concatenate([np.zeros((1, 3)), np.cumsum(vel[:-1] * dt[:, None], axis=0)])

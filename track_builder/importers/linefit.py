@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 from scipy.optimize import least_squares
+from tqdm import tqdm
 
 from ..centerline import CenterLine
 from ..spec import SegmentSpec, TrackSpec
@@ -185,29 +186,11 @@ def _pack(origin, heading0, straights, curves) -> np.ndarray:
     return np.array([origin[0], origin[1], heading0, *straights, *cur], dtype=float)
 
 
-def fit_plan(
-    s: np.ndarray,
-    xy: np.ndarray,
-    *,
-    noise: float = 0.02,
-    passes: int = 3,
-    max_nfev: int = 60,
-    merge_gap: float = 0.0,
-    kappa: tuple[np.ndarray, np.ndarray] | None = None,
-) -> PlanFit:
-    """Fit straights, clothoids and arcs to points xy (n, 2), m, at stations s (n,), m.
-
-    ``noise`` (m) is the scale of the soft-L1 loss (points farther off count less);
-    ``merge_gap`` (m): curving runs of one sign closer than this start as one curve;
-    ``kappa`` (stations, curvature): the start's segmentation from it (:func:`initial_segments`).
-    """
-    s = np.asarray(s, dtype=float)
-    xy = np.asarray(xy, dtype=float)
-    station0 = float(s[0])
-    heading0, straights, curves = initial_segments(s, xy, merge_gap, kappa)
+def _start_and_bounds(origin, heading0, straights, curves) -> tuple:
+    """The packed start parameters and their bounds (lengths at least MIN_STRAIGHT or
+    MIN_LENGTH, radii 5-500 m keeping each curve's direction), start clipped inside."""
     n = len(curves)
-    # initial origin: the first point, shifted back so the model starts at station0
-    p0 = _pack((xy[0, 0], xy[0, 1]), heading0, straights, curves)
+    p0 = _pack(origin, heading0, straights, curves)
     lo = np.full_like(p0, -np.inf)
     hi = np.full_like(p0, np.inf)
     lo[3 : 4 + n] = MIN_STRAIGHT
@@ -218,7 +201,34 @@ def fit_plan(
             lo[base + 3], hi[base + 3] = 1.0 / 500.0, 1.0 / 5.0
         else:
             lo[base + 3], hi[base + 3] = -1.0 / 5.0, -1.0 / 500.0
-    p0 = np.clip(p0, lo + 1e-9, hi - 1e-9)
+    return np.clip(p0, lo + 1e-9, hi - 1e-9), lo, hi
+
+
+def fit_plan(
+    s: np.ndarray,
+    xy: np.ndarray,
+    *,
+    noise: float = 0.02,
+    passes: int = 3,
+    max_nfev: int = 60,
+    merge_gap: float = 0.0,
+    kappa: tuple[np.ndarray, np.ndarray] | None = None,
+    progress: bool = False,
+) -> PlanFit:
+    """Fit straights, clothoids and arcs to points xy (n, 2), m, at stations s (n,), m.
+
+    ``noise`` (m) is the scale of the soft-L1 loss (points farther off count less);
+    ``merge_gap`` (m): curving runs of one sign closer than this start as one curve;
+    ``kappa`` (stations, curvature): the start's segmentation from it (:func:`initial_segments`);
+    ``progress``: a bar on stderr (least-squares iterations, at most ``passes * max_nfev``).
+    """
+    s = np.asarray(s, dtype=float)
+    xy = np.asarray(xy, dtype=float)
+    station0 = float(s[0])
+    heading0, straights, curves = initial_segments(s, xy, merge_gap, kappa)
+    n = len(curves)
+    # initial origin: the first point, shifted back so the model starts at station0
+    p0, lo, hi = _start_and_bounds((xy[0, 0], xy[0, 1]), heading0, straights, curves)
     stations = s.copy()
 
     def model(p: np.ndarray) -> CenterLine:
@@ -229,7 +239,11 @@ def fit_plan(
         return (model(p).xy(stations) - xy).ravel()
 
     p = p0
-    for _ in range(passes):
+    bar = tqdm(
+        total=passes * max_nfev, desc="plan fit", unit=" it", disable=not progress, leave=False
+    )
+
+    for k in range(passes):
         res = least_squares(
             resid,
             p,
@@ -238,7 +252,9 @@ def fit_plan(
             f_scale=noise,
             x_scale="jac",
             max_nfev=max_nfev,
+            callback=lambda _: bar.update(),
         )
+        bar.update((k + 1) * max_nfev - bar.n)  # a pass that converged early
         p = res.x
         line = model(p)
         for _ in range(3):  # project the points on the line (Newton steps along T)
@@ -246,6 +262,7 @@ def fit_plan(
             d = xy - line.xy(stations)
             stations = stations + d[:, 0] * np.cos(th) + d[:, 1] * np.sin(th)
         stations = np.maximum.accumulate(stations)  # keep the order
+    bar.close()
     o, h, st, cv = _unpack(p, n)
     line = model(p)
     r = xy - line.xy(stations)
@@ -253,3 +270,99 @@ def fit_plan(
     # the line ends at the last point's projection
     st[-1] = max(float(stations[-1]) - station0 - sum(st[:-1]) - sum(c.length for c in cv), 1.0)
     return PlanFit(station0, o, h, tuple(map(float, st)), tuple(cv), stations, r)
+
+
+MODEL_STEP = 0.25  # m: integration step of the fast plan model (fit_plan_anchored)
+
+
+def curvature_knots(
+    station0: float, straights: list[float], curves: list[PlanCurve]
+) -> tuple[np.ndarray, np.ndarray]:
+    """(stations m, curvature 1/m) of the pieces' ends: the curvature of straights,
+    clothoids and arcs is linear between them (as :class:`CenterLine` builds them)."""
+    s, k = [station0], [0.0]
+    a = station0
+    for j, c in enumerate(curves):
+        a += straights[j]
+        s += [a, a + c.clothoid_in, a + c.clothoid_in + c.arc, a + c.length]
+        k += [0.0, c.kappa, c.kappa, 0.0]
+        a += c.length
+    s.append(a + straights[-1])
+    k.append(0.0)
+    return np.maximum.accumulate(np.asarray(s)), np.asarray(k)
+
+
+def fit_plan_anchored(
+    s: np.ndarray,
+    xy: np.ndarray,
+    kappa_line: tuple[np.ndarray, np.ndarray],
+    *,
+    noise: float = 0.2,
+    kappa_noise: float = 2e-3,
+    kappa_blur: float = 0.0,
+    merge_gap: float = 0.0,
+    kappa: tuple[np.ndarray, np.ndarray] | None = None,
+    max_nfev: int = 200,
+    progress: bool = False,
+) -> PlanFit:
+    """Fit straights, clothoids and arcs to points xy (n, 2), m, at stations s (n,), m, that
+    are **known** (a line whose stations are anchored, as the descents' by their timing
+    points): the stations are not re-projected on the fit, so every piece's length is held
+    by them, and the fit follows the line's curvature as well as its points.
+
+    Residuals: the model's point at each station less the point (scale ``noise`` m), and the
+    model's curvature less ``kappa_line`` = (stations m, curvature 1/m: the line's own,
+    smoothed; the model's is blurred by the same Gaussian, ``kappa_blur`` m) on its stations
+    (scale ``kappa_noise`` 1/m); soft-L1 loss on both. ``kappa`` and ``merge_gap`` give the
+    start (:func:`initial_segments`). The model is integrated every ``MODEL_STEP`` m (its
+    points within 1 mm of :class:`CenterLine`'s over a 1.3 km track).
+    """
+    s = np.asarray(s, dtype=float)
+    xy = np.asarray(xy, dtype=float)
+    station0 = float(s[0])
+    heading0, straights, curves = initial_segments(s, xy, merge_gap, kappa)
+    n = len(curves)
+    p0, lo, hi = _start_and_bounds((xy[0, 0], xy[0, 1]), heading0, straights, curves)
+    sk = np.asarray(kappa_line[0], dtype=float)
+    kk = np.asarray(kappa_line[1], dtype=float)
+    inside = (sk >= s[0]) & (sk <= s[-1])
+    sk, kk = sk[inside], kk[inside]
+    fine = np.arange(station0, s[-1] + MODEL_STEP, MODEL_STEP)
+    blur = kappa_blur / MODEL_STEP
+
+    def model(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        o, h, st, cv = _unpack(p, n)
+        ks = np.interp(fine, *curvature_knots(station0, st, cv))
+        th = h + np.concatenate([[0.0], np.cumsum(0.5 * (ks[1:] + ks[:-1]) * MODEL_STEP)])
+        # each step's chord along its mid heading (the heading's exact mean over the step
+        # for a clothoid to O(step^3))
+        mid = 0.5 * (th[1:] + th[:-1])
+        x = o[0] + np.concatenate([[0.0], np.cumsum(np.cos(mid) * MODEL_STEP)])
+        y = o[1] + np.concatenate([[0.0], np.cumsum(np.sin(mid) * MODEL_STEP)])
+        if blur > 0:
+            ks = gaussian_filter1d(ks, blur, mode="nearest")
+        return np.column_stack([np.interp(s, fine, x), np.interp(s, fine, y)]), np.interp(
+            sk, fine, ks
+        )
+
+    def resid(p: np.ndarray) -> np.ndarray:
+        pm, km = model(p)
+        return np.concatenate([((pm - xy) / noise).ravel(), (km - kk) / kappa_noise])
+
+    bar = tqdm(total=max_nfev, desc="plan fit", unit=" it", disable=not progress, leave=False)
+    res = least_squares(
+        resid,
+        p0,
+        bounds=(lo, hi),
+        loss="soft_l1",
+        f_scale=1.0,
+        x_scale="jac",
+        max_nfev=max_nfev,
+        callback=lambda _: bar.update(),
+    )
+    bar.close()
+    o, h, st, cv = _unpack(res.x, n)
+    st[-1] = max(float(s[-1]) - station0 - sum(st[:-1]) - sum(c.length for c in cv), 1.0)
+    fit = PlanFit(station0, o, h, tuple(map(float, st)), tuple(cv), s.copy(), np.zeros((0, 2)))
+    r = xy - fit.centerline().xy(s)
+    return PlanFit(station0, o, h, fit.straights, fit.curves, s.copy(), r)
