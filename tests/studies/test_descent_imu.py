@@ -107,8 +107,8 @@ def test_banked_curve_from_three_descents(tmp_path):
     r = _reconstruct("banked_curve", "banked_curve.toml", 3, tmp_path)
     err = r["err"]
     assert err["compared_m"] > 350
-    assert err["plan_rms"] <= 1.0, err  # reached (seed 7): 0.064 m
-    assert err["elevation_rms"] <= 0.3, err  # reached (seed 7): 0.085 m
+    assert err["plan_rms"] <= 1.0, err  # reached (seed 7): 0.061 m
+    assert err["elevation_rms"] <= 0.3, err  # reached (seed 7): 0.081 m
     # the reported uncertainty (the spread over the descents) is of the error's size
     rep = r["rep"]
     assert rep["plan_sigma_rms"] >= 0.5 * err["plan_rms"], (rep, err)
@@ -126,15 +126,17 @@ def test_park_city_from_five_descents(tmp_path):
     r = _reconstruct("park_city", "park_city_autopilot.toml", 5, tmp_path)
     err = r["err"]
     assert err["compared_m"] > 1200
-    # the targets; reached (seed 7): plan 0.56 m, elevation 0.16 m RMS
+    # the targets; reached (seed 7): plan 0.108 m, elevation 0.069 m RMS
     assert err["plan_rms"] <= 1.0, err
     assert err["elevation_rms"] <= 0.3, err
+    # the anchored fit's curvature (0.8e-3 1/m RMS reached; the re-projecting fit: 1.9e-3)
+    assert err["curvature_rms"] <= 1.2e-3, err
     assert len([g for g in r["rec"].segments if g.kind == "curve"]) == 15
     met = all(len(d) >= 6 and max(abs(v) for v in d.values()) <= 0.1 for d in r["splits"])
     if not met:
-        # known (seed 7): within 64 ms to I3, then 30-120 ms at I4, and 0.17-0.27 s at I5,
-        # 0.38-0.58 s at the finish (two of five re-simulated sleds stop between I4 and I5):
-        # the fitted late curves are 4-7 % tighter and 7 m shorter than the truth's
+        # known (seed 7): four of five re-simulated sleds within 83 ms at every timing point;
+        # the fourth stops at 423 m (C6 entry) with the reference solver's Newton failing to
+        # converge (solver_failure), which the same sled does not meet on the truth
         pytest.xfail(f"splits target (0.1 s at every timing point) not met: {r['splits']}")
 
 

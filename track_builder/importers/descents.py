@@ -117,8 +117,11 @@ KAPPA_SMOOTH = 1.5  # m, Gaussian smoothing of the gyro's curvature for the segm
 # not: on Park City's curve 1 - 2 S-bend, 5 degrees over 6 m)
 MIN_CURVE_TURN = math.radians(10.0)
 FIT_STEP = 2.0  # m between the points the line is fitted to
-FIT_NOISE = 0.2  # m, scale of the fit's soft-L1 loss (the fused line's error scale)
-FIT_KAPPA_NOISE = 2e-3  # 1/m, scale of the curvature residuals' soft-L1 loss
+FIT_NOISE = 0.4  # m, scale of the points' soft-L1 loss (see FIT_KAPPA_NOISE)
+# 1/m, scale of the curvature residuals' soft-L1 loss. With FIT_NOISE these weigh the line's
+# curvature against its points; the pair (0.4 m, 2e-3 1/m) gave the smallest curvature error
+# of six pairs (0.1-0.8 m, 1e-3-4e-3 1/m) on one simulated Park City set (seed 7)
+FIT_KAPPA_NOISE = 2e-3
 # m: the Gaussian blur of the line's curvature (SMOOTH, then smoothed_curvature's 2 m on
 # the points and 1.5 m on the curvature, added in quadrature), applied to the model's
 KAPPA_BLUR = math.sqrt(SMOOTH**2 + 2.0**2 + 1.5**2)
