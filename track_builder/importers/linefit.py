@@ -204,6 +204,16 @@ def _start_and_bounds(origin, heading0, straights, curves) -> tuple:
     return np.clip(p0, lo + 1e-9, hi - 1e-9), lo, hi
 
 
+def _start(s, xy, merge_gap: float, kappa) -> tuple:
+    """(s, xy as float arrays, the number of curves, start parameters, bounds) of a fit:
+    the segmentation of :func:`initial_segments`, the origin at the first point."""
+    s = np.asarray(s, dtype=float)
+    xy = np.asarray(xy, dtype=float)
+    heading0, straights, curves = initial_segments(s, xy, merge_gap, kappa)
+    p0, lo, hi = _start_and_bounds((xy[0, 0], xy[0, 1]), heading0, straights, curves)
+    return s, xy, len(curves), p0, lo, hi
+
+
 def fit_plan(
     s: np.ndarray,
     xy: np.ndarray,
@@ -222,13 +232,8 @@ def fit_plan(
     ``kappa`` (stations, curvature): the start's segmentation from it (:func:`initial_segments`);
     ``progress``: a bar on stderr (least-squares iterations, at most ``passes * max_nfev``).
     """
-    s = np.asarray(s, dtype=float)
-    xy = np.asarray(xy, dtype=float)
+    s, xy, n, p0, lo, hi = _start(s, xy, merge_gap, kappa)
     station0 = float(s[0])
-    heading0, straights, curves = initial_segments(s, xy, merge_gap, kappa)
-    n = len(curves)
-    # initial origin: the first point, shifted back so the model starts at station0
-    p0, lo, hi = _start_and_bounds((xy[0, 0], xy[0, 1]), heading0, straights, curves)
     stations = s.copy()
 
     def model(p: np.ndarray) -> CenterLine:
@@ -314,15 +319,12 @@ def fit_plan_anchored(
     model's curvature less ``kappa_line`` = (stations m, curvature 1/m: the line's own,
     smoothed; the model's is blurred by the same Gaussian, ``kappa_blur`` m) on its stations
     (scale ``kappa_noise`` 1/m); soft-L1 loss on both. ``kappa`` and ``merge_gap`` give the
-    start (:func:`initial_segments`). The model is integrated every ``MODEL_STEP`` m (its
-    points within 1 mm of :class:`CenterLine`'s over a 1.3 km track).
+    start (:func:`initial_segments`). The model is integrated every ``MODEL_STEP`` m (a
+    chord per step along its mid heading); the returned residuals are those of the
+    :class:`CenterLine` the fit writes.
     """
-    s = np.asarray(s, dtype=float)
-    xy = np.asarray(xy, dtype=float)
+    s, xy, n, p0, lo, hi = _start(s, xy, merge_gap, kappa)
     station0 = float(s[0])
-    heading0, straights, curves = initial_segments(s, xy, merge_gap, kappa)
-    n = len(curves)
-    p0, lo, hi = _start_and_bounds((xy[0, 0], xy[0, 1]), heading0, straights, curves)
     sk = np.asarray(kappa_line[0], dtype=float)
     kk = np.asarray(kappa_line[1], dtype=float)
     inside = (sk >= s[0]) & (sk <= s[-1])
