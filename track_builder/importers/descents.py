@@ -85,8 +85,9 @@ Method (per descent, then fused)
 Uncertainty: the sigmas are the spread over the descents over sqrt(n): the sensors' noise
 and offsets and what differs between runs. The method's own error is the same in every
 descent and is not in them: the section shape assumed where the tilt is mapped to a
-place on the wall (where a real section eases, in the clothoids, 0.2-0.4 m), and the
-runners' bounds on the velocity. With 3-5 descents the spread is itself uncertain by
+place on the wall (the builder's, blended through the fitted clothoids; a real track's
+section, or a curve with its own marked frames, differs), and the runners' bounds on the
+velocity. With 3-5 descents the spread is itself uncertain by
 40-50 %.
 
 What it cannot recover: the wall's height above the highest point a descent reached and
