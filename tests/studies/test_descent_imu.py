@@ -136,7 +136,9 @@ def test_park_city_from_five_descents(tmp_path):
     if not met:
         # known (seed 7): four of five re-simulated sleds within 83 ms at every timing point;
         # the fourth stops at 423 m (C6 entry) with the reference solver's Newton failing to
-        # converge (solver_failure), which the same sled does not meet on the truth
+        # converge (solver_failure), which the same sled does not meet on the truth; with
+        # the event-localised reference stepper (abf9280) all five finish, the fourth
+        # +102 / +104 ms at I5 / the finish, the others within 46 ms
         pytest.xfail(f"splits target (0.1 s at every timing point) not met: {r['splits']}")
 
 
