@@ -25,11 +25,13 @@ def import_alignment(
     finish: float | None = None,
     preview: str | Path | None = None,
     force: bool = False,
+    progress: bool = True,
 ) -> dict:
     """Fit an alignment CSV and write the spec to ``out`` (and a fit preview PNG to
-    ``preview``; existing files refused unless ``force``); returns the fit report (m)."""
+    ``preview``; existing files refused unless ``force``); returns the fit report (m).
+    ``progress``: the plan fit's bar on stderr."""
     data = read_alignment(path)
-    fit = fit_alignment(data)
+    fit = fit_alignment(data, progress=progress)
     plan, rep = fit["plan"], fit["report"]
     source = {
         "kind": "alignment",

@@ -249,10 +249,12 @@ def curve_sections(
     return out
 
 
-def fit_alignment(data: Alignment, *, knot_spacing: float = KNOT_SPACING) -> dict:
+def fit_alignment(
+    data: Alignment, *, knot_spacing: float = KNOT_SPACING, progress: bool = False
+) -> dict:
     """Fit an alignment: {"plan": PlanFit, "table": (stations, elevations), "curves": [...],
-    "report": {...}} (residuals in m)."""
-    plan = fit_plan(data.station, data.xyz[:, :2])
+    "report": {...}} (residuals in m); ``progress``: the plan fit's bar on stderr."""
+    plan = fit_plan(data.station, data.xyz[:, :2], progress=progress)
     s0, s1 = plan.station0, plan.station0 + plan.length
     knots, zt, rz = fit_elevation(plan.stations, data.xyz[:, 2], s0, s1, knot_spacing)
 
