@@ -44,7 +44,17 @@ either runner law (``SledParams.runner_law``):
   runner ends on the path (zero geometric slip); the feedback only corrects;
 * the body-slip term keeps its tuned gain: with stiff runners a body slip is a side force
   held by the runners, the cornering loss itself (scheduled down with the rest it left
-  about 1 degree of body slip in every arc).
+  about 1 degree of body slip in every arc);
+* optionally (``grip_share`` > 0; off by default) the yaw rate the lateral terms steer is
+  bounded by the runners' grip: its side acceleration v r_lat is kept within grip_share of
+  what the runners hold before they skid, saturation x load factor x g (the runner law's
+  bound on |C_s delta|). Asking more only makes the runners skid; the rear breaking away or
+  the sled tipping over its edge at a wall-to-floor transition is how a sled is lost in
+  Albert's Alley (runners saturating at 0.34-0.36 of the load, or front stiffer than rear).
+  With 0.5 the main descent was 0.15 s faster with 0.5 kJ less cornering slip, and 3 of the
+  7 lateral-band samples the default loses finished; it is not the default because it has
+  not been run on the 300-descent geometry band (10 of 10 of the variants an earlier
+  autopilot lost there finish with it).
 
 The command c in [-1, 1] (+ = yaw left) drives both inputs: M_alpha = c M_alpha_max (frame
 twist -> runner steer), M_HS = c M_HS_max (head).
@@ -73,7 +83,7 @@ from track_builder.errors import clip_text, is_number_text
 from track_builder.files import read_input_text
 
 # gains vector of the compiled law and the record it writes (``Autopilot.last``)
-GAIN_ORDER = ("k_u", "k_v", "k_r", "k_slip", "lookahead", "feedforward")
+GAIN_ORDER = ("k_u", "k_v", "k_r", "k_slip", "lookahead", "feedforward", "grip_share")
 LAST_FIELDS = ("s", "u", "u_star", "psi_v", "psi_b", "r", "r_ff", "cmd")
 
 
@@ -157,7 +167,9 @@ def autopilot_command_nb(
             kappa_here = interp_nb(s, curv[0], curv[1])
         # the body-slip term keeps its tuned gain: under stiff runners body slip is held by
         # side force, which is what the cornering loss is made of
-        cmd = _model_terms_nb(cmd, lateral / max(k_r, 1e-9), speed, kappa_here * n2, model)
+        cmd = _model_terms_nb(
+            cmd, lateral / max(k_r, 1e-9), speed, kappa_here * n2, model, gains[6]
+        )
         cmd -= k_slip * (psi_b - psi_v)
     else:
         cmd -= k_slip * (psi_b - psi_v)
@@ -171,20 +183,35 @@ def autopilot_command_nb(
 # gains were tuned at (front + rear, 1/rad), the runner law's front + rear coefficients at its
 # reference load and speed, its load and speed exponents, its reference speed (m/s), the
 # command per 1/m of path curvature that steers the runners onto the path (a / toe_max), g
-MODEL_FIELDS = ("on", "cs_tuned", "cs_law", "e_load", "e_speed", "v_ref", "ff_per_kappa", "g")
+MODEL_FIELDS = (
+    "on",
+    "cs_tuned",
+    "cs_law",
+    "e_load",
+    "e_speed",
+    "v_ref",
+    "ff_per_kappa",
+    "g",
+    "saturation",
+)
 TUNED_CORNERING = 1.5 + 3.5  # 1/rad: front + rear lateral coefficients the gains were tuned at
 
 
 @njit(cache=True)
-def _model_terms_nb(cmd, r_lateral, speed, kappa_g, model):
+def _model_terms_nb(cmd, r_lateral, speed, kappa_g, model, grip_share=0.0):
     """Scheduled feedback plus feed-forward: the feedback command ``cmd`` scaled by the
     tuned over the present steering authority (the runners' lateral coefficient at the
     present speed and the equilibrium load factor sqrt(1 + (v^2 kappa / g)^2), times that
     load factor), plus the steer that puts both runner ends on the path (zero slip at
     a kappa_g, kappa_g the path's curvature in the tangent plane, 1/m) and the kinematic
-    steer of the yaw rate r_lateral (rad/s) the lateral terms ask for."""
+    steer of the yaw rate r_lateral (rad/s) the lateral terms ask for, bounded (grip_share
+    > 0) so that the side acceleration v r_lateral stays within grip_share of what the
+    runners hold before they skid, saturation x load factor x g."""
     g = model[7]
     load = np.sqrt(1.0 + (speed * speed * kappa_g / g) ** 2)
+    if grip_share > 0.0:
+        r_max = grip_share * model[8] * load * g / max(speed, 0.5)
+        r_lateral = min(max(r_lateral, -r_max), r_max)
     cs = model[2]
     if model[3] != 0.0:
         cs *= load ** (-model[3])
@@ -215,6 +242,7 @@ def model_terms(params: SledParams) -> np.ndarray:
         params.law_speed_ref,
         params.a / toe_max if toe_max > 0 else 0.0,
         G,
+        params.lateral_saturation if thesis else params.blade_lateral_saturation,
     )
     return out
 
@@ -234,10 +262,17 @@ class AutopilotGains:
     k_slip : command per rad of body slip (body axis against the direction of travel).
     lookahead : s, how far ahead the target line and the curvature are read.
     feedforward : scale of the curvature feedforward of the yaw rate (0 = off).
+    grip_share : the yaw rate the lateral terms steer is bounded so that its side
+    acceleration stays within this share of the runners' grip, saturation x load x g
+    (0 = unbounded).
     smoothing : s, the target line is averaged over this much travel time, centred, so the
     sled starts climbing before a curve and comes down gently after it.
     exit_lead : s, the target is never higher on the wall than the equilibrium line this far
     ahead, so the sled comes down before a curve's exit.
+    entry_lead : s, the target is never lower on the wall than the line this far ahead (on
+    the same wall or from the floor), so the sled is up at the equilibrium height when a
+    curve's curvature is (0: off; 0.3 s made the main descent 0.24 s slower, its cornering
+    slip 15.6 -> 17.3 kJ: the sled then climbs the wall before the curve).
     assist : share of the autopilot mixed into a human's input in play (0 = the human
     alone, 1 = the autopilot alone; ``skeleton play --assist`` overrides it).
     """
@@ -248,8 +283,10 @@ class AutopilotGains:
     k_slip: float = 9.0
     lookahead: float = 0.3
     feedforward: float = 1.0
+    grip_share: float = 0.0
     smoothing: float = 1.5
     exit_lead: float = 0.45
+    entry_lead: float = 0.0
     assist: float = 0.0
 
 
@@ -277,7 +314,9 @@ class Autopilot:
         self.table = (
             None
             if line is not None
-            else TargetTable(track, self.gains.smoothing, self.gains.exit_lead)
+            else TargetTable(
+                track, self.gains.smoothing, self.gains.exit_lead, self.gains.entry_lead
+            )
         )
         g = self.gains
         self._gains = np.array([getattr(g, k) for k in GAIN_ORDER], dtype=float)
@@ -398,7 +437,9 @@ class TargetTable:
 
     SPEEDS = np.arange(6.0, 46.0, 2.0)
 
-    def __init__(self, track, smoothing: float, exit_lead: float = 0.5) -> None:
+    def __init__(
+        self, track, smoothing: float, exit_lead: float = 0.5, entry_lead: float = 0.0
+    ) -> None:
         self.s = np.asarray(track.grid.s, dtype=float)
         eq = track.equilibrium_table(self.SPEEDS)
         # never above the equilibrium line ``exit_lead`` s ahead: out of a curve the sled
@@ -408,6 +449,15 @@ class TargetTable:
             ahead = np.interp(self.s + v * exit_lead, self.s, eq[j])
             same = np.sign(ahead) == np.sign(eq[j])
             raw[j] = np.where(same, np.sign(eq[j]) * np.minimum(np.abs(eq[j]), np.abs(ahead)), 0.0)
+            if entry_lead > 0:
+                # never lower than the (exit-clipped) line ``entry_lead`` s ahead, on the same
+                # wall or from the floor: into a curve the sled is up at the equilibrium
+                # height when the curvature is, not still climbing to it
+                ahead = np.interp(self.s + v * entry_lead, self.s, raw[j])
+                up = (np.abs(ahead) > np.abs(raw[j])) & (
+                    (np.sign(ahead) == np.sign(raw[j])) | (raw[j] == 0.0)
+                )
+                raw[j] = np.where(up, ahead, raw[j])
         if smoothing > 0:
             # centred moving average over a window of v * smoothing metres, by the integral;
             # after the clipping, so that the line is continuous where the equilibrium jumps

@@ -105,7 +105,7 @@ def plan_for(track, start: float, base_log: dict[str, np.ndarray], gains) -> Lin
     order = np.argsort(s_log, kind="stable")
     s_sorted, v_sorted = s_log[order], v_log[order]
     grid = np.asarray(track.grid.s, dtype=float)
-    table = TargetTable(track, gains.smoothing, gains.exit_lead)
+    table = TargetTable(track, gains.smoothing, gains.exit_lead, gains.entry_lead)
     speed = np.interp(grid, s_sorted, v_sorted)
     base = np.array([table(float(s), float(v)) for s, v in zip(grid, speed, strict=True)])
     curves = [c for c in track.curves if c.s_exit > start]

@@ -185,3 +185,55 @@ def test_park_city_descent_finishes_across_the_lateral_law(overrides, tmp_path) 
     assert r["stop_reason"] == "finish", r.get("stop_message")
     delta = np.degrees(read_runlog(r["log"])["delta"])
     assert np.sqrt(np.mean(delta**2)) < 3.0
+
+
+def test_lateral_yaw_rate_is_bounded_by_the_runners_grip() -> None:
+    """The yaw rate the lateral terms steer (kinematic steer a r_lat / (v toe_max)) is
+    bounded so that its side acceleration v r_lat stays within grip_share of the runners'
+    grip, saturation x load factor x g; below the bound the steer is unchanged."""
+    from skeleton_exudyn.control.autopilot import _model_terms_nb
+    from skeleton_exudyn.core.params import G
+
+    p = SledParams(**BLADE_SLED, blade_lateral_saturation=0.4)
+    model = model_terms(p)
+    m = dict(zip(MODEL_FIELDS, model, strict=True))
+    assert m["saturation"] == 0.4
+    v, kappa = 30.0, 0.02
+    load = np.sqrt(1.0 + (v * v * kappa / G) ** 2)
+    r_max = 0.5 * 0.4 * load * G / v
+    fb = 0.3 * m["cs_tuned"] / (m["cs_law"] * load)  # e_load = e_speed = 0 here
+    for r_lat in (3.0 * r_max, -3.0 * r_max):
+        bounded = _model_terms_nb(0.3, r_lat, v, kappa, model, 0.5)
+        free = _model_terms_nb(0.3, r_lat, v, kappa, model, 0.0)
+        assert bounded == pytest.approx(
+            fb + m["ff_per_kappa"] * (kappa + np.sign(r_lat) * r_max / v)
+        )
+        assert free == pytest.approx(fb + m["ff_per_kappa"] * (kappa + r_lat / v))
+    small = 0.5 * r_max
+    assert _model_terms_nb(0.3, small, v, kappa, model, 0.5) == _model_terms_nb(
+        0.3, small, v, kappa, model, 0.0
+    )
+
+
+def test_entry_lead_raises_the_line_before_the_curve() -> None:
+    """With an entry lead L the target line is never lower on the wall than the line L
+    seconds of travel ahead: |u_L(s)| = max(|u(s)|, |u(s + v L)|) where both are on the same
+    wall or u(s) is on the floor, so the line reaches each height v L metres earlier."""
+    from skeleton_exudyn.control.autopilot import TargetTable
+
+    curve = load_track("banked_curve", progress=False)
+    lead = 0.4
+    plain = TargetTable(curve, 0.0, 0.0)
+    led = TargetTable(curve, 0.0, 0.0, entry_lead=lead)
+    j = 10  # 26 m/s
+    v = TargetTable.SPEEDS[j]
+    u0, u1 = plain.u[j], led.u[j]
+    ahead = np.interp(plain.s + v * lead, plain.s, u0)
+    same = (np.sign(ahead) == np.sign(u0)) | (u0 == 0.0)
+    assert np.allclose(np.abs(u1[same]), np.maximum(np.abs(u0[same]), np.abs(ahead[same])))
+    assert np.array_equal(u1[~same], u0[~same])
+    # the line's climb starts v L earlier (within one grid step)
+    first0 = plain.s[np.argmax(np.abs(u0) > 0.2)]
+    first1 = led.s[np.argmax(np.abs(u1) > 0.2)]
+    step = float(np.max(np.diff(plain.s)))
+    assert abs((first0 - first1) - v * lead) <= step + 1e-9
