@@ -51,10 +51,10 @@ either runner law (``SledParams.runner_law``):
   bound on |C_s delta|). Asking more only makes the runners skid; the rear breaking away or
   the sled tipping over its edge at a wall-to-floor transition is how a sled is lost in
   Albert's Alley (runners saturating at 0.34-0.36 of the load, or front stiffer than rear).
-  With 0.5 the main descent was 0.15 s faster with 0.5 kJ less cornering slip, and 3 of the
-  7 lateral-band samples the default loses finished; it is not the default because it has
-  not been run on the 300-descent geometry band (10 of 10 of the variants an earlier
-  autopilot lost there finish with it).
+  With 0.5 the main descent was 0.15 s faster at dt 0.01 (0.5 kJ less cornering slip) but
+  only 0.01 s at dt 0.001, where it moved 0.10 s between the step sizes (the default 0.04 s)
+  and touched the walls more; of the lateral band's 60 samples it finished 54 (default 53:
+  3 rescued, 2 lost). So it is not the default.
 
 The command c in [-1, 1] (+ = yaw left) drives both inputs: M_alpha = c M_alpha_max (frame
 twist -> runner steer), M_HS = c M_HS_max (head).
