@@ -54,7 +54,8 @@ either runner law (``SledParams.runner_law``):
   With 0.5 the main descent was 0.15 s faster at dt 0.01 (0.5 kJ less cornering slip) but
   only 0.01 s at dt 0.001, where it moved 0.10 s between the step sizes (the default 0.04 s)
   and touched the walls more; of the lateral band's 60 samples it finished 54 (default 53:
-  3 rescued, 2 lost). So it is not the default.
+  3 rescued, 2 lost; the 300-descent geometry band: 300 of 300, as the default). So it is
+  not the default.
 
 The command c in [-1, 1] (+ = yaw left) drives both inputs: M_alpha = c M_alpha_max (frame
 twist -> runner steer), M_HS = c M_HS_max (head).
