@@ -171,19 +171,23 @@ def _node_derivatives_nb(f, x, beta, out, col_outer):
 def _straddle(geom: np.ndarray, x: np.ndarray, axis: int) -> np.ndarray:
     """Window indicators of geom's points (K, I, >= 3) along axis 0 (s) or 1 (w):
     (K - 2, I) or (I - 2, K), the ``beta`` of :func:`_derivative`."""
-    g = geom if axis == 0 else geom.transpose(1, 0, 2)
+    # a C-contiguous copy along w: the kernel is compiled for one array layout only (see
+    # _derivative)
+    g = geom if axis == 0 else np.ascontiguousarray(geom.transpose(1, 0, 2))
     out = np.empty((max(g.shape[0] - 2, 0), g.shape[1]))
-    _straddle_nb(g, x, out, axis == 1)
+    _straddle_nb(g, x, out, False)
     return out
 
 
 def _derivative(f: np.ndarray, x: np.ndarray, beta: np.ndarray, axis: int, out: np.ndarray) -> None:
     """Node derivatives of f (K, I, C) along axis 0 (s) or 1 (w) into out (K, I, C); the
     stencil weights come from ``beta = _straddle(points, x, axis)``."""
-    if axis == 0:
-        _node_derivatives_nb(f, x, beta, out, False)
-    else:
-        _node_derivatives_nb(f.transpose(1, 0, 2), x, beta, out.transpose(1, 0, 2), True)
+    # on C-contiguous copies: the kernel is compiled for one array layout only (the node
+    # table's slices and the transposed views would each be a specialisation of their own)
+    g = np.ascontiguousarray(f if axis == 0 else f.transpose(1, 0, 2))
+    tmp = np.empty(g.shape)
+    _node_derivatives_nb(g, x, beta, tmp, False)
+    (out if axis == 0 else out.transpose(1, 0, 2))[...] = tmp
 
 
 def _bins(knots: np.ndarray) -> np.ndarray:
