@@ -59,7 +59,9 @@ def _evaluate(sarr, marr, work, q, qd, level, match_qd):
 
     Compiled callers pass ``level`` and ``match_qd`` as ``np.int64`` / ``np.bool_`` values:
     numba compiles a function once per literal argument value it is called with, and each
-    such copy of this function re-optimizes the whole model below it (seconds of compile)."""
+    such copy of this function re-optimizes the whole model below it (seconds of compile).
+    A compiled function, not inlined into the entry points: numba's typing and LLVM's
+    optimization of the larger functions cost more than linking it (measured)."""
     c0, k0 = Wk.CTL, Wk.KEY
     same = work[c0 + Ctl.KIN_OK] > 0.5
     if same:
@@ -151,103 +153,86 @@ def point_query_nb(s0, s1, s2, s3, s4, mf, mi, smode, x0, x1, x2, sw0, sw1, out)
     return surface_query_nb(sarr, mesh_tuple_nb(mf, mi), smode, x0, x1, x2, sw0, sw1, out)
 
 
-@njit(cache=True, inline="always")
-def _evaluate_call(sarr, marr, work, q, qd, add_reference, level, match_qd):
-    """Copy a user function's (q, qd) (sequences of 8) into the QX block, adding REF to q
-    if ``add_reference``, and evaluate there."""
-    x = work[Wk.QX : Wk.QX + NQ]
-    v = work[Wk.QX + NQ : Wk.QX + 2 * NQ]
-    for i in range(NQ):
-        x[i] = q[i] + work[Wk.REF + i] if add_reference else q[i]
-        v[i] = qd[i]
-    _evaluate(sarr, marr, work, x, v, np.int64(level), np.bool_(match_qd))
-
-
 @njit(cache=True)
 def evaluate_nb(s0, s1, s2, s3, s4, mf, mi, work, q, qd, level, match_qd):
-    """Evaluate into the work buffer (see ``_evaluate``); q, qd (8,) arrays."""
+    """Evaluate into the work buffer (see ``_evaluate``); q, qd (8,) arrays. For compiled
+    callers (the reference solver's kernels); Python calls ``sled_nb``."""
     sarr = (s0, s1, s2, s3, s4)
     marr = mesh_tuple_nb(mf, mi)
     _evaluate(sarr, marr, work, q, qd, level, match_qd)
 
 
-@njit(cache=True)
-def exudyn_force_nb(s0, s1, s2, s3, s4, mf, mi, work, q, qd):
-    """Exudyn's force user function: Q (8,) into the Q block at q + REF, qd (sequences of
-    8; Exudyn's q excludes the reference coordinates). Kinematics and forces only."""
-    sarr, marr = (s0, s1, s2, s3, s4), mesh_tuple_nb(mf, mi)
-    _evaluate_call(sarr, marr, work, q, qd, True, 1, True)
+# what the Python callers' entry point ``sled_nb`` does (its ``op``)
+OP_FORCE = 0  # Exudyn's force user function: Q (the Q block) at q + REF, qd
+OP_FORCE_JACOBIAN = 1  # and f_ode2 (-dQ/dq) + f_ode2_t (-dQ/dqd) into the JAC block
+OP_GAPS = 2  # the gaps C (4,), m, into the CVAL block, at q (C does not depend on qd)
+OP_GAP_RATES = 3  # C_q qd (4,), m/s, into the CVAL block
+OP_KINEMATICS = 4  # the kinematics at q only (qd not compared): C_q in the CQ block
+OP_EVALUATE = 5  # kinematics and forces up to ``level`` at (q, qd) (see _evaluate)
+OP_RECORD = 6  # the per-step record at the step's end state (q, qd); returns STOP_*
 
 
 @njit(cache=True)
-def exudyn_force_jacobian_nb(s0, s1, s2, s3, s4, mf, mi, work, q, qd, f_ode2, f_ode2_t):
-    """Exudyn's force Jacobian user function: f_ode2 (-dQ/dq) + f_ode2_t (-dQ/dqd) (8, 8)
-    into the JAC block."""
+def sled_nb(s0, s1, s2, s3, s4, mf, mi, work, q, qd, op, level, f_ode2, f_ode2_t):
+    """The model's one entry point for Python callers (Exudyn's user functions, the
+    steppers, ``SledModel``): each compiled entry point links, optimizes and emits the whole
+    model once more, so the calls from Python share this one. q, qd: sequences of 8 (copied
+    into the QX block; Exudyn's q excludes the reference coordinates, which OP_FORCE and
+    OP_FORCE_JACOBIAN add); ``op`` an OP_* value; ``level`` read by OP_EVALUATE, f_ode2 and
+    f_ode2_t by OP_FORCE_JACOBIAN. Results go into the work buffer (the caller reads the
+    ``SledModel.compiled`` views); returns the STOP_* code of OP_RECORD, else STOP_OK."""
     sarr, marr = (s0, s1, s2, s3, s4), mesh_tuple_nb(mf, mi)
-    _evaluate_call(sarr, marr, work, q, qd, True, 2, True)
-    jac = work[Wk.JAC : Wk.JAC + NQ * NQ].reshape((NQ, NQ))
-    dqq, dqqd = force_jacobians(work)
+    force = op <= OP_FORCE_JACOBIAN
+    x = work[Wk.QX : Wk.QX + NQ]
+    v = work[Wk.QX + NQ : Wk.QX + 2 * NQ]
     for i in range(NQ):
-        for j in range(NQ):
-            jac[i, j] = -f_ode2 * dqq[i, j] - f_ode2_t * dqqd[i, j]
-
-
-@njit(cache=True)
-def exudyn_constraint_nb(s0, s1, s2, s3, s4, mf, mi, work, q, qd, velocity_level):
-    """Exudyn's constraint user function: the gaps C (4,), m, or C_q qd, m/s, into the CVAL
-    block, at q (with
-    the reference coordinates), qd. Kinematics are reused when q matches (C does not depend
-    on qd)."""
-    sarr, marr = (s0, s1, s2, s3, s4), mesh_tuple_nb(mf, mi)
-    _evaluate_call(sarr, marr, work, q, qd, False, 0, False)
-    out = work[Wk.CVAL : Wk.CVAL + 4]
-    cq, sc = constraint_jacobian(work), runner_scalars(work)
-    for k in range(4):
-        if velocity_level:
-            acc = 0.0
+        x[i] = q[i] + work[Wk.REF + i] if force else q[i]
+        v[i] = qd[i]
+    if op == OP_RECORD:
+        return _step_record(sarr, marr, work, x, v)
+    lev = op + 1 if force else (level if op == OP_EVALUATE else 0)
+    _evaluate(sarr, marr, work, x, v, np.int64(lev), np.bool_(force or op == OP_EVALUATE))
+    if op == OP_FORCE_JACOBIAN:
+        jac = work[Wk.JAC : Wk.JAC + NQ * NQ].reshape((NQ, NQ))
+        dqq, dqqd = force_jacobians(work)
+        for i in range(NQ):
             for j in range(NQ):
-                acc += cq[k, j] * qd[j]
-            out[k] = acc
-        else:
-            out[k] = sc[k, Sc.DIST]
+                jac[i, j] = -f_ode2 * dqq[i, j] - f_ode2_t * dqqd[i, j]
+    elif op == OP_GAPS or op == OP_GAP_RATES:
+        out = work[Wk.CVAL : Wk.CVAL + 4]
+        cq, sc = constraint_jacobian(work), runner_scalars(work)
+        for k in range(4):
+            if op == OP_GAP_RATES:
+                acc = 0.0
+                for j in range(NQ):
+                    acc += cq[k, j] * v[j]
+                out[k] = acc
+            else:
+                out[k] = sc[k, Sc.DIST]
+    return STOP_OK
 
 
-@njit(cache=True)
-def exudyn_constraint_jacobian_nb(s0, s1, s2, s3, s4, mf, mi, work, q, qd):
-    """Exudyn's constraint Jacobian user function: C_q (4, 8) (the CQ block) at q (with the
-    reference coordinates)."""
-    sarr, marr = (s0, s1, s2, s3, s4), mesh_tuple_nb(mf, mi)
-    _evaluate_call(sarr, marr, work, q, qd, False, 0, False)
-
-
-@njit(cache=True)
-def cm_query_nb(s0, s1, s2, s3, s4, mf, mi, work, x0, x1, x2):
+@njit(cache=True, inline="always")
+def _cm_query(sarr, marr, work, x0, x1, x2):
     """Surface record of the point (x0, x1, x2) into the CM block, warm-started from and
     updating CM_WARM (the centre of mass's query)."""
     out = work[Wk.CM : Wk.CM + OUT_SIZE]
     ctl = work[Wk.CTL : Wk.CTL + N_CTL]
     surface_query_nb(
-        (s0, s1, s2, s3, s4),
-        mesh_tuple_nb(mf, mi),
-        int(ctl[Ctl.SURFACE]),
-        x0,
-        x1,
-        x2,
-        work[Wk.CM_WARM],
-        work[Wk.CM_WARM + 1],
-        out,
+        sarr, marr, int(ctl[Ctl.SURFACE]), x0, x1, x2, work[Wk.CM_WARM], work[Wk.CM_WARM + 1], out
     )
     work[Wk.CM_WARM] = out[OUT_S]
     work[Wk.CM_WARM + 1] = out[OUT_W]
     work[Wk.CM_X], work[Wk.CM_X + 1], work[Wk.CM_X + 2] = x0, x1, x2
 
 
-@njit(cache=True)
-def step_record_nb(s0, s1, s2, s3, s4, mf, mi, work, q, qd):
+@njit(cache=True, inline="always")
+def _step_record(sarr, marr, work, q, qd):
     """The per-step record (Rec layout, REC block) at the step's end state (q, qd) (8,)
     with the control block's inputs and LAM: forces (usually a cache hit), the centre of
     mass's surface record (CM block), energy, the power of every non-conservative force
-    (power_channels_nb) and the stop rules. Returns the STOP_* code.
+    (power_channels_nb) and the stop rules. Returns the STOP_* code (``sled_nb``'s
+    OP_RECORD).
 
     Stop rules: non-finite state, forces or energy; a runner past the wall top; body z'
     more than 60 deg from the mean surface normal under the four runners (overturned; not
@@ -264,10 +249,8 @@ def step_record_nb(s0, s1, s2, s3, s4, mf, mi, work, q, qd):
     if not np.isfinite(total):
         rec[Rec.STOP] = STOP_NON_FINITE
         return STOP_NON_FINITE
-    sarr = (s0, s1, s2, s3, s4)
-    marr = mesh_tuple_nb(mf, mi)
     _evaluate(sarr, marr, work, q, qd, np.int64(1), np.bool_(True))
-    cm_query_nb(s0, s1, s2, s3, s4, mf, mi, work, q[0], q[1], q[2])
+    _cm_query(sarr, marr, work, q[0], q[1], q[2])
     cm = work[Wk.CM : Wk.CM + OUT_SIZE]
     prm = work[Wk.PRM : Wk.PRM + N_PRM]
     ctl = work[Wk.CTL : Wk.CTL + N_CTL]

@@ -10,11 +10,12 @@ from skeleton_exudyn.core.params import RUNNER_LAWS, G, SledParams
 from skeleton_exudyn.core.specs import SolverSpec
 from skeleton_exudyn.model.contact import SX, SY, SZ
 from skeleton_exudyn.model.entry_points import (
-    cm_query_nb,
-    evaluate_nb,
+    OP_EVALUATE,
+    OP_KINEMATICS,
+    OP_RECORD,
     point_query_nb,
     set_inputs_nb,
-    step_record_nb,
+    sled_nb,
 )
 from skeleton_exudyn.model.forces import energy_nb
 from skeleton_exudyn.model.laws import FORCE_BLEND, PEN_RAMP, V_EPS
@@ -40,7 +41,7 @@ from skeleton_exudyn.model.layout import (
     pack_params,
 )
 from skeleton_exudyn.model.surface_access import surface_arrays
-from track_builder.surface import OUT_SIZE
+from track_builder.surface import OUT_S, OUT_SIZE, OUT_W
 
 # ---------------------------------------------------------------- the model
 
@@ -138,7 +139,7 @@ class CompiledInterface:
     point of ``model.entry_points`` and the views of the work buffer its callers read.
 
     arguments : the flat tuple (the surface's five arrays, the packed mesh's two, the work
-        buffer): ``exudyn_force_nb(*arguments, q, qd)``.
+        buffer): ``sled_nb(*arguments, q, qd, op, level, f, f_t)``.
     surface, mesh, work : the same three groups, for compiled callers that pass them on
         (the reference solver's kernels take ``(surface, mesh, work)``).
     force (8,), force_jacobian (8, 8), constraint_values (4,), constraint_jacobian (4, 8) :
@@ -278,7 +279,7 @@ class SledModel:
         """The per-step record at the step's end state: (STOP_* code, record (N_REC,), a
         view in the ``model.layout.Rec`` layout); the centre of mass's surface record is
         ``cm_record()`` afterwards."""
-        code = step_record_nb(*self._args, q, qd)
+        code = sled_nb(*self._args, _q8(q), _q8(qd), OP_RECORD, 0, 0.0, 0.0)
         return int(code), self._rec
 
     def power_channels(
@@ -335,9 +336,8 @@ class SledModel:
         return float(grid.s[k]), float(grid.w[i])
 
     def _run(self, q, qd, level: int, match_qd: bool = True) -> None:
-        q = np.ascontiguousarray(q, dtype=np.float64)
-        qd = np.ascontiguousarray(qd, dtype=np.float64)
-        evaluate_nb(*self._args, q, qd, level, match_qd)
+        op = OP_EVALUATE if match_qd else OP_KINEMATICS  # OP_KINEMATICS: level 0
+        sled_nb(*self._args, _q8(q), _q8(qd), op, level, 0.0, 0.0)
 
     def evaluate(
         self,
@@ -513,12 +513,24 @@ class SledModel:
 
     def cm_query(self, q: np.ndarray) -> np.ndarray:
         """Closest-point record (20,) of the centre of mass (warm-started; see the kernel)."""
-        cm_query_nb(*self._args, float(q[0]), float(q[1]), float(q[2]))
+        # the step record's query (entry_points._cm_query), through the point query's entry
+        # point (one compiled kernel fewer)
+        x0, x1, x2 = float(q[0]), float(q[1]), float(q[2])
+        s0, w0 = float(self._cm_warm[0]), float(self._cm_warm[1])
+        point_query_nb(*self._sarr, *self._marr, self._smode, x0, x1, x2, s0, w0, self._cm)
+        self._cm_warm[:] = self._cm[OUT_S], self._cm[OUT_W]
+        self._cm_x[:] = x0, x1, x2
         return self._cm.copy()
 
     def set_cm_warm(self, s: float, w: float) -> None:
         """Start the next centre-of-mass query at (s, w), m."""
         self._cm_warm[:] = s, w
+
+
+def _q8(q) -> tuple:
+    """Coordinates as ``sled_nb`` takes them from every caller: a tuple of float64 (one
+    compiled signature; Exudyn's user functions pass tuples)."""
+    return tuple(np.asarray(q, dtype=np.float64).ravel())
 
 
 _ZERO4 = np.zeros(4)

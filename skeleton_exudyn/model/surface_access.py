@@ -7,7 +7,8 @@ The smooth surface's five arrays (``Surface.arrays``) and a triangle mesh's nine
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 from skeleton_exudyn.model.layout import SURF_CENTROID, SURF_SMOOTH
 from track_builder.mesh import centroid_lookup_nb
@@ -28,7 +29,7 @@ def pack_mesh(arrays: tuple) -> tuple[np.ndarray, np.ndarray]:
 
 
 @njit(cache=True, inline="always")
-def mesh_tuple_nb(mf, mi):
+def _mesh_views(mf, mi):
     """The mesh arrays (as ``TrackMesh.arrays``) as views of ``pack_mesh``'s two arrays."""
     f, k, n, nsb, nwb = mi[0], mi[1], mi[2], mi[3], mi[4]
     cen = mf[0 : 3 * f].reshape((f, 3))
@@ -44,18 +45,54 @@ def mesh_tuple_nb(mf, mi):
     return cen, nor, tan, bit, s, w, u, sb, wb
 
 
-@njit(cache=True)
+def mesh_tuple_nb(mf, mi):
+    """The mesh arrays (as ``TrackMesh.arrays``) as views of ``pack_mesh``'s two arrays;
+    None for the smooth surface's runs (``mf``, ``mi`` None: no mesh).
+
+    In compiled code the choice is made by type: a kernel compiled for a smooth run has no
+    mesh code in it (see ``surface_query_nb``)."""
+    return None if mf is None else _mesh_views.py_func(mf, mi)
+
+
+@overload(mesh_tuple_nb, inline="always")
+def _mesh_tuple_typed(mf, mi):
+    if isinstance(mf, types.NoneType):
+        return lambda mf, mi: None
+    return lambda mf, mi: _mesh_views(mf, mi)
+
+
 def surface_query_nb(sarr, marr, smode, x0, x1, x2, s0, w0, out):
     """The surface's closest-point query of (x0, x1, x2) started at (s0, w0) into out (OUT_*):
     ``closest_point_nb`` on the bicubic surface (sarr = ``Surface.arrays``) or, smode
-    SURF_CENTROID, the thesis's nearest triangle centroid (marr = ``TrackMesh.arrays``)."""
-    if smode == SURF_CENTROID:
+    SURF_CENTROID, the thesis's nearest triangle centroid (marr = ``TrackMesh.arrays``).
+
+    ``marr`` None (a smooth run) is the bicubic surface whatever ``smode``; in compiled code
+    that is decided by the type, so a smooth run's kernels never compile the centroid lookup
+    (seconds of a first run's compile)."""
+    if marr is not None and smode == SURF_CENTROID:
         return centroid_lookup_nb(marr, x0, x1, x2, s0, w0, out)
     return closest_point_nb(sarr, x0, x1, x2, s0, w0, out)
 
 
-# the packed mesh of the smooth surface's runs: no faces
-EMPTY_MESH = (np.zeros(0), np.zeros(MESH_HEADER, dtype=np.int64))
+@overload(surface_query_nb, inline="always")
+def _surface_query_typed(sarr, marr, smode, x0, x1, x2, s0, w0, out):
+    if isinstance(marr, types.NoneType):
+
+        def smooth(sarr, marr, smode, x0, x1, x2, s0, w0, out):
+            return closest_point_nb(sarr, x0, x1, x2, s0, w0, out)
+
+        return smooth
+
+    def either(sarr, marr, smode, x0, x1, x2, s0, w0, out):
+        if smode == SURF_CENTROID:
+            return centroid_lookup_nb(marr, x0, x1, x2, s0, w0, out)
+        return closest_point_nb(sarr, x0, x1, x2, s0, w0, out)
+
+    return either
+
+
+# the packed mesh of the smooth surface's runs: none (the kernels are compiled without it)
+EMPTY_MESH = (None, None)
 
 
 def surface_arrays(surface, mesh=None, mode: str = "smooth") -> tuple[tuple, tuple, int]:

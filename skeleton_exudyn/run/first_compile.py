@@ -10,14 +10,14 @@ timed run that follows finds every kernel compiled. With every kernel cached it 
 nothing and costs nothing.
 
 The machine's second core does half of it (:class:`KernelCompile`, started before the track
-is built): a background process compiles the model's evaluation (``evaluate_nb`` and the
-whole model below it, the centre-of-mass query, the per-step record) while this process
-builds the track, then compiles the kernels that do not need the evaluation (mass matrix,
-inputs, controller) and, once the evaluation's cache entry is there, the entry points that
-link it (the surface query, Exudyn's user functions). Both compile by signature (the
-argument types of :func:`_plan`), into Numba's on-disk cache, where the other finds them;
-the warm-up steps then only load. A kernel the plan misses is compiled by the warm-up as
-before (slower, never wrong).
+is built): a background process compiles the track's surface evaluation, the kinematics with
+the surface query, the model's evaluation (``_evaluate``) and the one entry point Python
+calls (``sled_nb``: Exudyn's user functions, the evaluation, the per-step record) while this
+process builds the track, then compiles the force laws, the energy and power kernels, the
+inputs and the controller, which the background's kernels link. Both compile by signature
+(the argument types of :func:`_plan`), into Numba's on-disk cache, where the other finds
+them; the warm-up steps then only load. A kernel the plan misses is compiled by the warm-up
+as before (slower, never wrong).
 """
 
 from __future__ import annotations
@@ -59,13 +59,8 @@ def _kernel_modules(backend: str) -> list[ModuleType]:
 # the first after an install (the other kernels are counted for the progress bar only; some
 # are used by other commands and stay uncompiled after a run)
 _EVERY_STEP = {
-    "exudyn": ("evaluate_nb", "step_record_nb"),
-    "reference": ("evaluate_nb", "step_record_nb", "sled_step_nb"),
-}
-# and the contact mode's own kernels of the Exudyn backend (its user functions)
-_EVERY_STEP_CONTACT = {
-    "compliant": ("exudyn_force_nb",),
-    "bilateral": ("exudyn_constraint_nb", "exudyn_constraint_jacobian_nb"),
+    "exudyn": ("sled_nb",),
+    "reference": ("sled_nb", "evaluate_nb", "sled_step_nb"),
 }
 
 
@@ -79,12 +74,11 @@ def missing_kernels(
     backend: str, every_step: bool = False, contact: str = "compliant"
 ) -> list[Path]:
     """Index files of Numba's cache of the kernels of ``backend`` that are not there yet
-    (``every_step``: of the kernels each step calls only, with the ``contact`` mode's)."""
+    (``every_step``: of the kernels each step calls only; both contact modes call the
+    same)."""
     from numba.core.registry import CPUDispatcher
 
     wanted = set(_EVERY_STEP.get(backend, ()))
-    if backend == "exudyn":
-        wanted |= set(_EVERY_STEP_CONTACT.get(contact, ()))
 
     out: list[Path] = []
     for mod in _kernel_modules(backend):
@@ -106,13 +100,14 @@ _AP = "skeleton_exudyn.control.autopilot"
 _CO = "skeleton_exudyn.model.contact"
 _FO = "skeleton_exudyn.model.forces"
 _SF = "track_builder.surface"
-_SA = "skeleton_exudyn.model.surface_access"
 _RK = "skeleton_exudyn.solvers.reference_kernels"
 _AK = "skeleton_exudyn.solvers.alpha_kernels"
 _WAIT = 600.0  # s, at most, for a kernel the other process compiles; then compile it here
 
 
-def _plan(backend: str, contact: str, autopilot: bool) -> tuple[list, list]:
+def _plan(
+    backend: str, contact: str, autopilot: bool, surface: str = "smooth"
+) -> tuple[list, list]:
     """(background part, this process's part) of a first run's compile, in order: entries
     (module, kernel, argument types, kernels (module, name) whose cache entries the other
     process makes and this one waits for first).
@@ -120,40 +115,43 @@ def _plan(backend: str, contact: str, autopilot: bool) -> tuple[list, list]:
     The parts are balanced on the model's call tree (each caller re-optimizes the machine
     code of every callee it links, so a kernel is compiled where its callees are cached):
     the background compiles the track's surface evaluation (before the track build needs
-    it), the kinematics below the surface query, the evaluation and the per-step record;
+    it), the kinematics with the surface query, the evaluation and the per-step record;
     this process, after the track, the force laws (which need no surface), the kernels
-    called from Python and the entry points that link the evaluation (Exudyn's user
-    functions; for the reference solver its algebra, then its step, while the background
-    compiles its constraints and evaluation).
+    called from Python and the entry points that link the evaluation or the query (Exudyn's
+    user functions; for the reference solver its algebra, then its step, while the
+    background compiles its constraints and evaluation).
 
     The argument types are those a run passes: ``SledModel.compiled.arguments`` (the
-    surface's five arrays, the packed mesh's two, the work buffer; every array C-contiguous
-    float64 or int64), views of the work buffer, Exudyn's coordinates as tuples of 8
-    floats, Python ints and bools as int64 and bool (``tests/run/test_first_compile.py``
-    checks them against a run's)."""
+    surface's five arrays, the packed mesh's two (None for a smooth run), the work buffer;
+    every array C-contiguous float64 or int64), views of the work buffer, Exudyn's
+    coordinates as tuples of 8 floats, Python ints and bools as int64 and bool
+    (``tests/run/test_first_compile.py`` checks them against a run's)."""
     from numba import types as nt
 
     f1, f2, f3, i1 = nt.float64[::1], nt.float64[:, ::1], nt.float64[:, :, ::1], nt.int64[::1]
     f8, i8, q8, b = nt.float64, nt.int64, nt.UniTuple(nt.float64, 8), nt.boolean
     sarr = (f1, f1, i1, i1, nt.float64[:, :, :, ::1])  # Surface.arrays
-    args = (*sarr, f1, i1, f1)  # SledModel.compiled.arguments
-    tup = (nt.Tuple(sarr), nt.Tuple((f2, f2, f2, f2, f1, f1, f2, i1, i1)))  # (surface, mesh)
-    forces = (_FO, "forces_nb"), (_FO, "body_forces_nb")
-    query = ((_SA, "surface_query_nb"),)
-    evaluation = ((_EP, "_evaluate"),)
-    record = (_EP, "cm_query_nb"), (_FO, "energy_nb"), (_FO, "power_channels_nb")
+    marr = (f1, i1) if surface == "centroid" else (nt.none, nt.none)  # the packed mesh
+    args = (*sarr, *marr, f1)  # SledModel.compiled.arguments
+    # the mesh as the kinematics get it (mesh_tuple_nb): its arrays, or None
+    mesh = nt.Tuple((f2, f2, f2, f2, f1, f1, f2, i1, i1)) if surface == "centroid" else nt.none
+    query = ((_SF, "closest_point_nb"),)
+    # what the evaluation and the entry point link from this process's part
+    evaluation_callees = (_FO, "forces_nb"), (_FO, "body_forces_nb"), (_CO, "body_kinematics_nb")
+    record = (_FO, "energy_nb"), (_FO, "power_channels_nb")
     # q, qd, prm, M_alpha, M_HS, lam, contact mode, the work buffer's views, want_jac
     force_args = (f1, f1, f1, f8, f8, f1, i8, *(f2,) * 6, f3, f2, f1, f2, f2, f1, f2, f2, f2, b)
+    kinematics = (nt.Tuple(sarr), mesh, i8, f1, f1, f1)
     background = [
-        (_SF, "evaluate_nb", (tup[0], f1, f1, f2), ()),
-        (_CO, "contact_kinematics_nb", (*tup, i8, f1, f1, f1), ()),
-        (_CO, "body_kinematics_nb", (*tup, i8, f1, f1, f1), ()),
-        (_EP, "evaluate_nb", (*args, f1, f1, i8, b), forces),
-        (_EP, "step_record_nb", (*args, f1, f1), record),
+        (_SF, "evaluate_nb", (nt.Tuple(sarr), f1, f1, f2), ()),
+        (_CO, "contact_kinematics_nb", kinematics, ()),
+        (_EP, "_evaluate", (nt.Tuple(sarr), mesh, f1, f1, f1, i8, b), evaluation_callees),
+        (_EP, "sled_nb", (*args, q8, q8, i8, i8, f8, f8), record),
     ]
     here = [
         (_FO, "forces_nb", force_args, ()),
         (_FO, "body_forces_nb", (f1, f2, f2, f3, f2, f1, f2, f2, b), ()),
+        (_CO, "body_kinematics_nb", kinematics, query),
         (_EP, "set_inputs_nb", (f1, f8, f8, f1, b), ()),
         (_RB, "sled_mass_matrix_nb", (f1, f8, f1, f8, f2), ()),
         (_RB, "quadratic_velocity_nb", (f1, f1, f1, f1, f2, f2), ()),
@@ -165,24 +163,12 @@ def _plan(backend: str, contact: str, autopilot: bool) -> tuple[list, list]:
             (_AP, "same_point_nb", (f1, f1), ()),
             (_AP, "autopilot_command_nb", (f1,) * 6 + (f2, f1, f1, f1, b, f2, f1, f1), ()),
         ]
-    here += [
-        (_EP, "point_query_nb", (*args[:7], i8, f8, f8, f8, f8, f8, f1), query),
-        (_EP, "cm_query_nb", (*args, f8, f8, f8), query),
-    ]
-    if backend == "exudyn":
-        here += [
-            (_EP, "exudyn_force_nb", (*args, q8, q8), evaluation),
-            (_EP, "exudyn_force_jacobian_nb", (*args, q8, q8, f8, f8), evaluation),
-        ]
-        if contact == "bilateral":
-            here += [
-                (_EP, "exudyn_constraint_nb", (*args, q8, q8, b), evaluation),
-                (_EP, "exudyn_constraint_jacobian_nb", (*args, q8, q8), evaluation),
-            ]
-    elif backend == "reference":
+    here.append((_EP, "point_query_nb", (*args[:7], i8, f8, f8, f8, f8, f8, f1), query))
+    if backend == "reference":
         # its kernels take (surface, packed mesh, work); the constraints and the evaluation
         # link evaluate_nb (the background's), the algebra links nothing of the model
-        ref = (nt.Tuple(sarr), nt.Tuple((f1, i1)), f1)
+        ref = (nt.Tuple(sarr), nt.Tuple(marr), f1)
+        background.insert(-1, (_EP, "evaluate_nb", (*args, f1, f1, i8, b), ()))
         background.insert(-1, (_RK, "sled_constraints_nb", (*ref, b, f1, f1, f2), ()))
         evaluate_args = (*ref, f1, f1, f1, f1, f2, f1, f2, f2, f1, f2)
         background.append((_RK, "sled_evaluate_nb", evaluate_args, ()))
@@ -226,13 +212,13 @@ class KernelCompile:
         self.scene, self.missing, self.progress = scene, missing, progress
         self.t0 = time.perf_counter()
         self.background, self.here = _plan(
-            solver.backend, solver.contact, scene.inputs.mode == "autopilot"
+            solver.backend, solver.contact, scene.inputs.mode == "autopilot", solver.surface
         )
         root = str(Path(__file__).resolve().parents[2])
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
         cmd = [sys.executable, "-m", "skeleton_exudyn.run.first_compile", solver.backend]
-        cmd += [solver.contact, scene.inputs.mode, str(os.getpid())]
+        cmd += [solver.contact, scene.inputs.mode, solver.surface, str(os.getpid())]
         self.proc: subprocess.Popen | None = subprocess.Popen(
             cmd,
             env=env,
@@ -327,10 +313,10 @@ def warm_kernels(
         return started.finish(track)
 
 
-def _background(backend: str, contact: str, mode: str, parent: int) -> None:
+def _background(backend: str, contact: str, mode: str, surface: str, parent: int) -> None:
     """The background process: compile the plan's background part; it ends early if the
     process that started it is gone."""
-    background, _ = _plan(backend, contact, mode == "autopilot")
+    background, _ = _plan(backend, contact, mode == "autopilot", surface)
     for entry in background:
         if os.getppid() != parent:
             return
@@ -338,4 +324,4 @@ def _background(backend: str, contact: str, mode: str, parent: int) -> None:
 
 
 if __name__ == "__main__":
-    _background(sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]))
+    _background(sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], int(sys.argv[5]))

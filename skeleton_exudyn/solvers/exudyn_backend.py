@@ -28,10 +28,12 @@ from skeleton_exudyn.core.params import SledParams
 from skeleton_exudyn.core.specs import SolverSpec, StartSpec
 from skeleton_exudyn.core.stepping import SledState, StepDiagnostics
 from skeleton_exudyn.model.entry_points import (
-    exudyn_constraint_jacobian_nb,
-    exudyn_constraint_nb,
-    exudyn_force_jacobian_nb,
-    exudyn_force_nb,
+    OP_FORCE,
+    OP_FORCE_JACOBIAN,
+    OP_GAP_RATES,
+    OP_GAPS,
+    OP_KINEMATICS,
+    sled_nb,
 )
 from skeleton_exudyn.model.rigidbody import quadratic_velocity, sled_mass_matrix
 from skeleton_exudyn.model.start import initial_state
@@ -149,8 +151,8 @@ class ExudynStepper(SledStepperBase):
         args = compiled.arguments
         if self.floor:
             self.model.set_inputs(0.0, 0.0, self._lam if self.bilateral else None)
-            exudyn_force_nb(*args, tuple(q0 - self._ref), tuple(qd0))
-            exudyn_constraint_jacobian_nb(*args, tuple(q0), tuple(qd0))
+            sled_nb(*args, tuple(q0 - self._ref), tuple(qd0), OP_FORCE, 0, 0.0, 0.0)
+            sled_nb(*args, tuple(q0), tuple(qd0), OP_KINEMATICS, 0, 0.0, 0.0)
             fq, cj = compiled.force.copy(), compiled.constraint_jacobian.copy()
             fj, c0 = np.zeros((8, 8)), np.zeros(4)
             return (
@@ -159,8 +161,7 @@ class ExudynStepper(SledStepperBase):
                 lambda mbs, t, item, q, q_t, vel: c0,
                 lambda mbs, t, item, q, q_t, vel: cj,
             )
-        force_nb, jac_nb = exudyn_force_nb, exudyn_force_jacobian_nb
-        con_nb, con_jac_nb = exudyn_constraint_nb, exudyn_constraint_jacobian_nb
+        ex_nb = sled_nb
         q_out, jac_out = compiled.force, compiled.force_jacobian
         c_out, cq_out = compiled.constraint_values, compiled.constraint_jacobian
         if self.use_iterate:
@@ -169,31 +170,31 @@ class ExudynStepper(SledStepperBase):
             def force(mbs, t, item, q, q_t):
                 ae = mbs.systemData.GetAECoordinates()
                 model.set_inputs(self._m_alpha, self._m_hs, -np.asarray(ae)[index])
-                force_nb(*args, tuple(q), tuple(q_t))
+                ex_nb(*args, tuple(q), tuple(q_t), OP_FORCE, 0, 0.0, 0.0)
                 return q_out
 
             def force_jac(mbs, t, item, q, q_t, f, f_t):
                 ae = mbs.systemData.GetAECoordinates()
                 model.set_inputs(self._m_alpha, self._m_hs, -np.asarray(ae)[index])
-                jac_nb(*args, tuple(q), tuple(q_t), f, f_t)
+                ex_nb(*args, tuple(q), tuple(q_t), OP_FORCE_JACOBIAN, 0, f, f_t)
                 return jac_out
 
         else:
 
             def force(mbs, t, item, q, q_t):
-                force_nb(*args, tuple(q), tuple(q_t))
+                ex_nb(*args, tuple(q), tuple(q_t), OP_FORCE, 0, 0.0, 0.0)
                 return q_out
 
             def force_jac(mbs, t, item, q, q_t, f, f_t):
-                jac_nb(*args, tuple(q), tuple(q_t), f, f_t)
+                ex_nb(*args, tuple(q), tuple(q_t), OP_FORCE_JACOBIAN, 0, f, f_t)
                 return jac_out
 
         def constraint(mbs, t, item, q, q_t, vel):
-            con_nb(*args, tuple(q), tuple(q_t), vel)
+            ex_nb(*args, tuple(q), tuple(q_t), OP_GAP_RATES if vel else OP_GAPS, 0, 0.0, 0.0)
             return c_out
 
         def constraint_jac(mbs, t, item, q, q_t, vel):
-            con_jac_nb(*args, tuple(q), tuple(q_t))
+            ex_nb(*args, tuple(q), tuple(q_t), OP_KINEMATICS, 0, 0.0, 0.0)
             return cq_out
 
         funcs = (force, force_jac, constraint, constraint_jac)
@@ -431,15 +432,15 @@ class ExudynStepper(SledStepperBase):
         sd = self.mbs.systemData
         q, qd = tuple(sd.GetODE2Coordinates()), tuple(sd.GetODE2Coordinates_t())
         args, model = self.model.compiled.arguments, self.model
-        exudyn_force_nb(*args, q, qd)
+        sled_nb(*args, q, qd, OP_FORCE, 0, 0.0, 0.0)
         t0 = time.perf_counter()
         for _ in range(reps):
-            exudyn_force_nb(*args, q, qd)
+            sled_nb(*args, q, qd, OP_FORCE, 0, 0.0, 0.0)
         hit = time.perf_counter() - t0
         t0 = time.perf_counter()
         for _ in range(reps):
             model.invalidate()
-            exudyn_force_nb(*args, q, qd)
+            sled_nb(*args, q, qd, OP_FORCE, 0, 0.0, 0.0)
         miss = time.perf_counter() - t0
         return 1e6 * max(miss - hit, 0.0) / reps
 

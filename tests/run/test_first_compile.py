@@ -34,7 +34,6 @@ def test_the_every_step_kernels_exist() -> None:
     from skeleton_exudyn.run import first_compile
 
     names = {n for v in first_compile._EVERY_STEP.values() for n in v}
-    names |= {n for v in first_compile._EVERY_STEP_CONTACT.values() for n in v}
     for n in names:
         f = getattr(entry_points, n, None) or getattr(reference_kernels, n, None)
         assert isinstance(f, CPUDispatcher), n
@@ -71,15 +70,19 @@ def test_the_compile_plan_has_the_signatures_a_run_calls(tmp_path) -> None:
 
     from skeleton_exudyn.run.first_compile import _kernel, _plan
 
+    incline = load_scene(SCENES / "straight_incline.toml")
     cases = [
         (load_scene(SCENES / "park_city_autopilot.toml"), True),
-        (load_scene(SCENES / "straight_incline.toml").with_overrides(contact="bilateral"), False),
-        (load_scene(SCENES / "straight_incline.toml").with_overrides(backend="reference"), False),
+        (incline.with_overrides(contact="bilateral"), False),
+        (incline.with_overrides(backend="reference"), False),
+        # the thesis's nearest-centroid surface: the kernels typed with the packed mesh
+        (replace(incline, solver=replace(incline.solver, surface="centroid")), False),
     ]
     for i, (scene, autopilot) in enumerate(cases):
         scene = replace(scene, duration=5 * scene.solver.dt, log=None)
         _run_signatures(scene, tmp_path / f"{i}.npz")
-        background, here = _plan(scene.solver.backend, scene.solver.contact, autopilot)
+        solver = scene.solver
+        background, here = _plan(solver.backend, solver.contact, autopilot, solver.surface)
         assert background and here
         for module, name, sig, after in background + here:
             f = _kernel(module, name)
