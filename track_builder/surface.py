@@ -254,9 +254,13 @@ def _basis(t, h):
     return b, db, ddb
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False)
 def _patch(D, k, i, c, bs, dbs, ddbs, bw, dbw, ddbw):
-    """Component c of the patch of cell (k, i): value, d/ds, d/dw, d2/ds2, d2/dsdw, d2/dw2."""
+    """Component c of the patch of cell (k, i): value, d/ds, d/dw, d2/ds2, d2/dsdw, d2/dw2.
+
+    A compiled function of its own, not inlined: the closest-point query calls it four times
+    and is itself linked into every entry point, so four inlined copies of its unrolled
+    loops cost about 1.6 s of a first run's compile (per caller level)."""
     f = 0.0
     fs = 0.0
     fw = 0.0
