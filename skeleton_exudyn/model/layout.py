@@ -205,7 +205,7 @@ POWER_CHANNELS = (
 Pw, N_POWER = slot_layout("Pw", tuple(c.upper() for c in POWER_CHANNELS))
 Pw.__doc__ = "Slots of the power channels (``POWER_CHANNELS``, the record's POWER block)."
 
-# The per-step record written by step_record_nb (offsets inside the REC block).
+# The per-step record written by sled_nb's OP_RECORD (offsets inside the REC block).
 Rec, N_REC = block_layout(
     "Rec",
     (
