@@ -17,6 +17,11 @@ appeared meanwhile, e.g. from a second writer, is never replaced), with ``replac
 atomic rename. :func:`check_target` is the one ``--force`` rule: an existing target is
 refused (:class:`OutputExistsError`, naming it, exit code 2) unless ``force``; a folder, FIFO
 or device is never replaced. An OS error while writing names the target, not the temporary.
+
+Folders (:func:`make_folder`): every writer makes its output's folders through it, and it
+remembers each folder it made; a command that fails or is interrupted removes those of them
+that are still empty (:func:`remove_made_folders`), so nothing partial is left behind, not
+even an empty ``--out`` folder on a full disk.
 """
 
 from __future__ import annotations
@@ -42,6 +47,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 MAX_INPUT_BYTES = 16 << 20  # a scene, spec, sweep, calibration or band file, a CSV
 NAME_MAX = 255  # bytes of one path component (Linux, macOS, Windows)
 _TOKEN_BYTES = 4  # 8 hex digits of the temporary name
+_made_folders: list[Path] = []  # folders this process made (make_folder), oldest first
 
 
 class InputFileError(FieldError):
@@ -218,6 +224,49 @@ def check_target(path: str | Path, *, force: bool = False, what: str = "output")
             f"{path}: exists; refusing to overwrite it (use --force to replace it)"
         )
     return True
+
+
+def make_folder(path: str | Path) -> Path:
+    """``mkdir -p path``, remembering each folder it makes (for :func:`remove_made_folders`);
+    a folder made meanwhile by another process is not this process's."""
+    path = Path(path)
+    missing = []
+    here = path
+    while not os.path.lexists(here) and here.parent != here:
+        missing.append(here)
+        here = here.parent
+    if not os.path.isdir(here):  # a file (or a dangling link) where a folder must be
+        err = errno.EEXIST if here == path else errno.ENOTDIR
+        raise OSError(err, os.strerror(err), str(here if here == path else path))
+    for folder in reversed(missing):
+        try:
+            os.mkdir(folder)
+        except FileExistsError:
+            if os.path.isdir(folder):
+                continue  # made meanwhile by another process
+            raise
+        _made_folders.append(folder)
+    return path
+
+
+def remove_made_folders() -> list[Path]:
+    """Remove the folders :func:`make_folder` made in this process that are empty (newest
+    first, so a chain of new parents goes too); a folder holding anything stays. Returns
+    the removed ones; forgets them all."""
+    removed = []
+    for folder in reversed(_made_folders):
+        try:
+            os.rmdir(folder)
+            removed.append(folder)
+        except OSError:
+            pass  # not empty, or gone already
+    _made_folders.clear()
+    return removed
+
+
+def forget_made_folders() -> None:
+    """The folders made so far are the command's result: keep them (a finished command)."""
+    _made_folders.clear()
 
 
 def temp_name(path: str | Path, tag: str = "tmp") -> Path:
@@ -514,7 +563,7 @@ def publish_dir(tmp: Path, out: Path, names: list[str], *, replace: bool) -> Non
                     f"{out}: folder appeared meanwhile; refusing to write into it "
                     "(use --force to replace its files)"
                 ) from None
-        out.mkdir(parents=True, exist_ok=True)
+        make_folder(out)
         for name in names:
             os.replace(tmp / name, out / name)
     except OSError as e:

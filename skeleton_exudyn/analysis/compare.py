@@ -21,7 +21,7 @@ from skeleton_exudyn.analysis import telemetry as tm
 from skeleton_exudyn.run.energy import budget_difference, log_energy_budget
 from skeleton_exudyn.run.results import at_stations, crossings
 from skeleton_exudyn.run.runlog import RunLog, read_runlog
-from track_builder.files import check_folder_target
+from track_builder.files import check_folder_target, make_folder
 
 if TYPE_CHECKING:
     from skeleton_exudyn.studies.backends import BackendRuns
@@ -213,7 +213,7 @@ def write_plots(
     runs = [load_run(log_a, labels[0]), load_run(log_b, labels[1])]
     info = track_info(runs[0].log, track=track, load=track is None)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    make_folder(out)
     figures = [
         Figure("compare_path", "Path from above", "Fig. 5.1/5.2", 1, draw_path_xy),
         Figure("compare_speed_station", "Speed over station", "", 1, draw_speed_station),

@@ -33,7 +33,7 @@ from skeleton_exudyn.run.runlog import (
     check_output,
     read_runlog,
 )
-from track_builder.files import Staging, named
+from track_builder.files import Staging, make_folder, named
 
 # unit and per-component names of every logged array
 _UNITS: dict[str, tuple[str, tuple[str, ...] | None]] = {
@@ -115,7 +115,7 @@ def _commit(jobs: list[tuple[Path, Callable[[IO[bytes]], None]]], force: bool) -
     failure nothing appears (:class:`track_builder.files.Staging`)."""
     with Staging(force=force) as staging:
         for path, write in jobs:
-            path.parent.mkdir(parents=True, exist_ok=True)
+            make_folder(path.parent)
             fh = staging.open(path)
             try:
                 write(fh)

@@ -43,6 +43,7 @@ from skeleton_exudyn.core.params import G
 from skeleton_exudyn.core.sensors import CHANNELS, SensorMapping, default_mapping
 from track_builder.files import (
     check_folder_target,
+    make_folder,
     make_temp_dir,
     named_in,
     open_input,
@@ -345,7 +346,7 @@ def report_recording(
         )
     summary, series = compare_recording(rec, log, mapping)
     series["stations"] = {str(n): float(s) for n, s in log.meta.get("timing_points", [])}  # type: ignore[assignment]
-    out.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(out.parent)
     tmp = make_temp_dir(out)  # the folder gets its files only once all are written
     try:
         draw_comparison(summary, series, tmp / "real_vs_sim.png")

@@ -36,7 +36,13 @@ from skeleton_exudyn.analysis.report import publish
 from skeleton_exudyn.studies.sensitivity import sensitivity
 from skeleton_exudyn.studies.sweep_file import SweepError
 from skeleton_exudyn.studies.sweep_store import read_sweep_meta
-from track_builder.files import check_folder_target, make_temp_dir, named_in, open_input
+from track_builder.files import (
+    check_folder_target,
+    make_folder,
+    make_temp_dir,
+    named_in,
+    open_input,
+)
 
 
 def read_sweep(folder: str | Path) -> tuple[Any, dict[str, Any]]:
@@ -169,7 +175,7 @@ def sweep_report(
     summary = summarize(df, meta)
     out = Path(out) if out is not None else Path(folder) / "report"
     replace = check_folder_target(out, force=force, what="report")
-    out.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(out.parent)
     tmp = make_temp_dir(out)
     figures = []
     try:

@@ -3,7 +3,8 @@
 Exit codes (DESIGN.md): 0 done, 1 a physics stop, 2 bad input or an unusable file, 130
 interrupted. A bad file, a bad value or an OS error (permission denied, a read-only or full
 disk, a directory given as a file, out of memory) is one line ``skeleton: error: ...``
-naming the path, never a Python traceback. With ``--json`` the same message is also printed
+naming the path, never a Python traceback; folders the command made and left empty are
+removed. With ``--json`` the same message is also printed
 as ``{"error": ..., "type": ...}`` on stdout.
 """
 
@@ -18,6 +19,7 @@ from typing import Any
 
 from skeleton_exudyn.core.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, SkeletonError
 from skeleton_exudyn.core.signals import Interrupted, stop_signals_interrupt
+from track_builder.files import forget_made_folders, remove_made_folders
 
 # what an OS error means for the user, by errno (the rest use the system's text)
 _OS_HINTS = {
@@ -59,9 +61,19 @@ def run_command(func: Callable[[Any], int], args: Any) -> int:
     Output whose reader went away (``skeleton runs --json | head -c 100``) is an unusable
     output too: one line on stderr naming ``<stdout>``, exit code 2, no traceback.
     SIGTERM and SIGHUP end every command like Ctrl-C (exit code 130, one line).
+    A command that does not finish (any exit code but 0, or an unexpected error) leaves no
+    folder it made that is still empty (an ``--out`` folder on a full disk).
     """
-    with stop_signals_interrupt():
-        return _run(func, args)
+    code = None
+    try:
+        with stop_signals_interrupt():
+            code = _run(func, args)
+        return code
+    finally:
+        if code == 0:
+            forget_made_folders()
+        else:
+            remove_made_folders()
 
 
 def _run(func: Callable[[Any], int], args: Any) -> int:

@@ -11,31 +11,17 @@ being written (before: nothing was opened yet; after: the command has closed its
 
 from __future__ import annotations
 
-import os
 import signal
-import sys
 from collections.abc import Sequence
 
-EXIT_INTERRUPTED = 130
-_GUARDED = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
-
-
-def _stop_now(signum: int, frame: object) -> None:
-    try:
-        name = signal.Signals(signum).name
-    except ValueError:
-        name = f"signal {signum}"
-    try:
-        sys.stderr.write(f"\nskeleton: interrupted ({name})\n")
-        sys.stderr.flush()
-    finally:
-        os._exit(EXIT_INTERRUPTED)
-
-
-def guard() -> None:
-    """Every stop signal ends the process with one line and exit code 130 (see above)."""
-    for s in _GUARDED:
-        signal.signal(s, _stop_now)
+from skeleton_exudyn.core.startup_guard import (  # noqa: F401 - the guard's parts, re-exported
+    _GUARDED,
+    EXIT_INTERRUPTED,
+    _stop_now,
+    guard,
+    guard_if_command_line,
+    is_command_line,
+)
 
 
 def run(argv: Sequence[str] | None = None) -> int:

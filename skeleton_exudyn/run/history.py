@@ -26,7 +26,7 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any, TextIO
 
-from track_builder.files import InputFileError, read_json, write_atomic
+from track_builder.files import InputFileError, make_folder, read_json, write_atomic
 
 FORMAT = "skeleton-history/1"
 FILE = "history.json"
@@ -113,7 +113,7 @@ def logged_paths(path: Path | None = None) -> set[Path]:
 @contextlib.contextmanager
 def _locked(path: Path) -> Iterator[None]:
     """Hold an exclusive lock on ``path``'s lock file (two runs finishing together)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(path.parent)
     lock = path.with_name(path.name + ".lock")
     # never opened (or created) through a symbolic link planted at the lock's name
     flags = os.O_WRONLY | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)

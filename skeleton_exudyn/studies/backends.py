@@ -14,7 +14,7 @@ from typing import Any
 
 from skeleton_exudyn.run.scene import load_scene
 from skeleton_exudyn.run.session import load_scene_track, run_scene
-from track_builder.files import check_folder_target
+from track_builder.files import check_folder_target, make_folder
 
 BACKENDS = ("exudyn", "reference")
 
@@ -46,7 +46,7 @@ def run_backends(
     base = load_scene(scene_path)
     out = Path(out or Path("compare") / base.name)
     check_folder_target(out, force=force, what="comparison")
-    out.mkdir(parents=True, exist_ok=True)
+    make_folder(out)
     track = None
     logs = []
     for backend in BACKENDS:

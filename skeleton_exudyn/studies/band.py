@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from skeleton_exudyn.studies.sensitivity import sensitivity
-from track_builder.files import write_atomic
+from track_builder.files import make_folder, write_atomic
 
 PERCENTILES = (5, 25, 50, 75, 95)
 
@@ -159,7 +159,7 @@ def run_band(
     summary["wall_time"] = float(df.attrs.get("wall_time", math.nan))
     folder = Path(df.attrs.get("out") or (Path("sweeps") / spec.name))
     summary["out"] = str(folder)
-    folder.mkdir(parents=True, exist_ok=True)
+    make_folder(folder)
     # the sweep's own folder (run_sweep refused a foreign one): replaced atomically
     write_atomic(folder / "band.json", json.dumps(summary, indent=1, default=float), force=True)
     return summary

@@ -38,7 +38,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from skeleton_exudyn.core.params import G
-from track_builder.files import Staging, check_target
+from track_builder.files import Staging, check_target, make_folder
 
 
 @dataclass(frozen=True)
@@ -198,7 +198,7 @@ def write_descents(
     tpath = out / f"{prefix}_timing.csv"
     for p in (*paths, tpath):
         check_target(p, force=force, what="descent data")
-    out.mkdir(parents=True, exist_ok=True)
+    make_folder(out)
     with Staging(force=force) as stage:
         rows = []
         for nm, p, arr in zip(names, paths, logs, strict=True):

@@ -43,7 +43,7 @@ from skeleton_exudyn.control.autopilot import TargetTable
 from skeleton_exudyn.run.runlog import read_runlog
 from skeleton_exudyn.run.scene import Scene, scene_with_overrides
 from skeleton_exudyn.run.session import load_scene_track, run_scene
-from track_builder.files import check_folder_target, check_target, write_atomic
+from track_builder.files import check_folder_target, check_target, make_folder, write_atomic
 
 KNOTS = ("entry", "apex", "exit")
 UNFINISHED_COST = 200.0  # s: more than any finish time of a descent
@@ -146,7 +146,7 @@ def write_line(
     refused unless ``force``)."""
     lines = ["station,u"] + ([f"# {note}"] if note else [])
     lines += [f"{a:.3f},{b:.5f}" for a, b in zip(s, u, strict=True)]
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(path.parent)
     write_atomic(path, "\n".join(lines) + "\n", force=force, what="line CSV")
 
 
@@ -248,7 +248,7 @@ def optimize(
         raise ValueError(f"budget must be >= 2 descents, got {budget!r}")
     folder = Path(out)
     check_outputs(folder, force=force)
-    folder.mkdir(parents=True, exist_ok=True)
+    make_folder(folder)
     t0 = time.perf_counter()
     base_scene = scene_with_overrides(scene, {"inputs.mode": "autopilot"})
     track = load_scene_track(base_scene, progress=False)

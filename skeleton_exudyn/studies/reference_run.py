@@ -19,7 +19,7 @@ from skeleton_exudyn.core.errors import SkeletonError
 from skeleton_exudyn.run.runlog import RunLog, read_runlog
 from skeleton_exudyn.run.session import run_scene
 from track_builder.cache import cache_root
-from track_builder.files import commit, temp_name
+from track_builder.files import commit, make_folder, temp_name
 
 
 def _reference_key(scene: Any, track: Any) -> str:
@@ -42,7 +42,7 @@ def reference_log(scene: Any, track: Any, *, progress: bool = False) -> RunLog:
             return read_runlog(path)
         except SkeletonError:
             pass  # a damaged cache entry is rebuilt
-    folder.mkdir(parents=True, exist_ok=True)
+    make_folder(folder)
     if progress:
         print(
             f"section practice: one autopilot run of {scene.name} for the start states",

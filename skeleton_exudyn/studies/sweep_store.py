@@ -15,6 +15,7 @@ import numpy as np
 from skeleton_exudyn.studies.sweep_file import SweepError, SweepRun
 from track_builder.files import (
     expect_type,
+    make_folder,
     open_input,
     read_input_text,
     read_json,
@@ -110,7 +111,7 @@ class ResultStore:
         never run beside it (both would run every run and replace each other's tables)."""
         import fcntl
 
-        self.out.mkdir(parents=True, exist_ok=True)
+        make_folder(self.out)
         path = self.out / LOCK_NAME
         self._lock_created = not os.path.lexists(path)
         flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
@@ -154,7 +155,7 @@ class ResultStore:
         csv_table = self.out / "results.csv"
         if os.path.lexists(csv_table) and not rows:
             self._refuse_foreign(_csv_run_ids(csv_table), csv_table)
-        self.out.mkdir(parents=True, exist_ok=True)
+        make_folder(self.out)
         _atomic_text(meta, json.dumps(self.doc, indent=1, default=str))
         keep = {}
         for rec in rows:

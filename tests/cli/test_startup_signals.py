@@ -71,3 +71,48 @@ def test_a_signal_inside_a_compiled_module_s_import_is_an_interruption(capsys) -
 
     assert run_command(command, None) == EXIT_INTERRUPTED
     assert capsys.readouterr().err == "skeleton: interrupted (SIGTERM)\n"
+
+
+def _handler_after_package_import(argv0: str, orig: list[str] | None) -> str:
+    """Which SIGTERM handler a fresh process has right after ``import skeleton_exudyn``,
+    with ``sys.argv[0]`` (and ``sys.orig_argv``) as the interpreter sets them."""
+    code = (
+        "import signal, sys\n"
+        f"sys.argv[0] = {argv0!r}\n"
+        + (f"sys.orig_argv = {orig!r}\n" if orig is not None else "")
+        + "import skeleton_exudyn\n"
+        "assert 'numba' not in sys.modules\n"
+        "h = signal.getsignal(signal.SIGTERM)\n"
+        "print(getattr(h, '__name__', h))\n"
+    )
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60
+    )
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout.strip()
+
+
+def test_the_command_is_guarded_from_the_package_s_first_line() -> None:
+    # `python -m skeleton_exudyn.cli` (argv[0] is "-m" while Python locates the module) and
+    # the console script: guarded before the package's jit-cache set-up and every import
+    exe = sys.executable
+    assert _handler_after_package_import("-m", [exe, "-m", "skeleton_exudyn.cli"]) == "_stop_now"
+    assert _handler_after_package_import(
+        "-m", [exe, "-X", "utf8", "-m", "skeleton_exudyn.cli"]
+    ) == ("_stop_now")
+    assert _handler_after_package_import("/venv/bin/skeleton", None) == "_stop_now"
+
+
+def test_a_program_importing_the_package_keeps_its_own_signals() -> None:
+    exe = sys.executable
+    dfl = str(int(signal.SIG_DFL))
+    assert _handler_after_package_import("-m", [exe, "-m", "other.tool"]) in (
+        "Handlers.SIG_DFL",
+        dfl,
+    )
+    assert _handler_after_package_import("train.py", None) in ("Handlers.SIG_DFL", dfl)
+    assert _handler_after_package_import("/usr/bin/skeleton-viewer", None) in (
+        "Handlers.SIG_DFL",
+        dfl,
+    )

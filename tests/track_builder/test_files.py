@@ -219,3 +219,36 @@ def test_the_article_follows_the_word(tmp_path: Path) -> None:
         read_input_text(tmp_path, "alignment CSV")
     with pytest.raises(InputFileError, match="expected a scene file, got 'a folder'"):
         read_input_text(tmp_path, "scene")
+
+
+def test_made_folders_that_stay_empty_are_removed_and_others_kept(tmp_path: Path) -> None:
+    files.forget_made_folders()
+    (tmp_path / "old").mkdir()
+    files.make_folder(tmp_path / "old" / "a" / "b")
+    files.make_folder(tmp_path / "c")
+    (tmp_path / "c" / "kept.txt").write_text("x")
+    files.make_folder(tmp_path / "old")  # exists already: not this call's
+    removed = files.remove_made_folders()
+    assert removed == [tmp_path / "old" / "a" / "b", tmp_path / "old" / "a"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c", "old"]
+    assert list((tmp_path / "old").iterdir()) == []
+    assert files.remove_made_folders() == []  # forgotten once removed
+
+
+def test_a_finished_command_s_folders_are_forgotten(tmp_path: Path) -> None:
+    files.forget_made_folders()
+    files.make_folder(tmp_path / "out")
+    files.forget_made_folders()
+    assert files.remove_made_folders() == []
+    assert (tmp_path / "out").is_dir()
+
+
+def test_make_folder_over_a_file_is_an_os_error(tmp_path: Path) -> None:
+    (tmp_path / "f").write_text("x")
+    files.forget_made_folders()
+    with pytest.raises(FileExistsError):
+        files.make_folder(tmp_path / "f")
+    with pytest.raises(NotADirectoryError):
+        files.make_folder(tmp_path / "f" / "sub")
+    assert files.remove_made_folders() == []
+    assert (tmp_path / "f").read_text() == "x"

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files import make_folder
 from .alignment import fit_alignment, read_alignment
 from .specwrite import spec_dict, write_spec
 
@@ -173,7 +174,7 @@ def import_descents(
         f"{est_path.name}; see [source]."
     )
     text, written = checked_text(spec, out, header)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(out.parent)
     with Staging(force=force) as stage:
         stage.open(out, text=True).write(text)
         stage.open(est_path, text=True).write(estimates_text(fused))

@@ -43,7 +43,7 @@ from tqdm import tqdm
 
 from ..centerline import CenterLine
 from ..errors import TrackSpecError
-from ..files import open_input
+from ..files import make_folder, open_input
 from ..layout import parse_checked_spec
 from ..spec import load_spec, parse_spec
 from ..track import build_track
@@ -214,7 +214,7 @@ def _write_with_sections(
     with tempfile.TemporaryDirectory() as tmp:
         (Path(tmp) / csv_name).write_text(csv_text)
         text, _ = checked_text(spec_d, Path(tmp) / out.name, header)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(out.parent)
     with Staging(force=force) as stage:
         stage.open(out, text=True).write(text)
         stage.open(out.with_name(csv_name), text=True).write(csv_text)

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from ..files import atomic_output, check_target, write_atomic
+from ..files import atomic_output, check_target, make_folder, write_atomic
 
 CLOUD_NOISE = {
     "sigma_m": 0.015,
@@ -67,7 +67,7 @@ def sample_cloud(
     if suffix not in (".ply", ".las", ".laz", ".xyz"):
         raise ValueError(f"unknown cloud format {suffix}")
     check_target(path, force=force, what="point cloud")
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(path.parent)
     grid = track.grid
     p = grid.points
     # quad areas (K-1, I-1), times the density factor along the track

@@ -13,7 +13,7 @@ import numbers
 from pathlib import Path
 
 from ..errors import TrackSpecError
-from ..files import loads_toml, write_atomic
+from ..files import loads_toml, make_folder, write_atomic
 from ..layout import parse_checked_spec
 from ..spec import TrackSpec
 from .linefit import PlanFit
@@ -128,7 +128,7 @@ def write_spec(spec: dict, out: str | Path, header: str = "", *, force: bool = F
     existing ``out`` is refused (OutputExistsError naming it) unless ``force``."""
     out = Path(out)
     text, parsed = checked_text(spec, out, header)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(out.parent)
     write_atomic(out, text, force=force, what="track spec")
     return parsed
 

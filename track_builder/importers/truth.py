@@ -16,7 +16,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..centerline import CenterLine
-from ..files import atomic_output
+from ..files import atomic_output, make_folder
 
 ALIGNMENT_NOISE = {"xy": 0.010, "z": 0.015, "station": 0.020, "bank_deg": 0.5}  # m, m, m, deg
 
@@ -49,7 +49,7 @@ def sample_alignment(
     if bank:
         cols["bank_deg"] = np.degrees(line.bank_asked(s)) + rng.normal(0.0, nz["bank_deg"], n)
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(path.parent)
     with atomic_output(path, force=force, text=True, what="alignment CSV") as fh:
         w = csv.writer(fh)
         w.writerow(list(cols))

@@ -29,7 +29,13 @@ from skeleton_exudyn.analysis.report.summary import (
 )
 from skeleton_exudyn.core.errors import SkeletonError
 from skeleton_exudyn.run.runlog import RunLog
-from track_builder.files import check_folder_target, make_temp_dir, named_in, publish_dir
+from track_builder.files import (
+    check_folder_target,
+    make_folder,
+    make_temp_dir,
+    named_in,
+    publish_dir,
+)
 
 
 def won_lost_summary(run: RunLog, ghost: RunLog, track: Any = None) -> dict[str, Any] | None:
@@ -85,7 +91,7 @@ def build_report(
     if len(runs) == 2:
         jobs += [(f, runs, f.name) for f in COMPARE_FIGURES]
 
-    out.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(out.parent)
     tmp = make_temp_dir(out)
     bar = None
     try:

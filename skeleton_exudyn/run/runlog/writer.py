@@ -24,6 +24,7 @@ from track_builder.files import (
     commit,
     create_temp,
     lock_new,
+    make_folder,
     named,
 )
 
@@ -266,7 +267,7 @@ class RunLogWriter:
         # else the --force rule of check_output
         self._replace = False if unique else check_output(self.path, force=force)
         self._unique = unique
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        make_folder(self.path.parent)
         self.meta = dict(meta, format=FORMAT)
         self.result: dict[str, Any] = {}
         self.flush_every, self.flush_seconds = flush_every, flush_seconds
