@@ -4,6 +4,7 @@ and dispatch."""
 from __future__ import annotations
 
 from track_builder.commands import cmd_build, cmd_export, cmd_info
+from track_builder.files import count_arg
 from track_builder.importers.commands import cmd_example, cmd_import
 
 
@@ -67,9 +68,19 @@ def add_track_parser(sub) -> None:
         choices=("alignment", "cloud", "descents"),
         help="which kind of data to sample (descents: simulated runs with a BMI088 IMU)",
     )
-    x.add_argument("--descents", type=int, default=3, help="descents: how many (default 3)")
+    x.add_argument(
+        "--descents",
+        type=count_arg(1, 100),
+        default=3,
+        help="descents: how many, 1-100 (default 3)",
+    )
     x.add_argument("--out", required=True, help="folder for the data")
-    x.add_argument("--points", type=int, default=2_000_000, help="cloud points (default 2e6)")
+    x.add_argument(
+        "--points",
+        type=count_arg(1000, 100_000_000),
+        default=2_000_000,
+        help="cloud points, 1e3-1e8 (default 2e6; an import needs 1000)",
+    )
     x.add_argument(
         "--format",
         choices=("ply", "las", "laz", "xyz"),

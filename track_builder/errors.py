@@ -41,8 +41,14 @@ def field_message(file: str, field: str, expected: str, got: object = _MISSING) 
     """``FILE: field 'FIELD': expected EXPECTED[, got GOT]`` (got shown when given)."""
     msg = f"{file}: field '{field}': expected {expected}"
     if got is not _MISSING:
-        msg += f", got {clip_text(repr(got), 80)}"  # cut: a value may be a whole list
+        msg += f", got {clip_text(repr(_plain(got)), 80)}"  # cut: a value may be a whole list
     return msg
+
+
+def _plain(value: object) -> object:
+    """A NumPy scalar as the Python number it holds (its repr reads ``np.float64(7.9)``)."""
+    item = getattr(value, "item", None)
+    return item() if callable(item) and getattr(value, "ndim", None) == 0 else value
 
 
 class TrackSpecError(FieldError):

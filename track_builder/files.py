@@ -26,9 +26,11 @@ even an empty ``--out`` folder on a full disk.
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import errno
 import json
+import math
 import os
 import secrets
 import stat
@@ -224,6 +226,26 @@ def check_target(path: str | Path, *, force: bool = False, what: str = "output")
             f"{path}: exists; refusing to overwrite it (use --force to replace it)"
         )
     return True
+
+
+def count_arg(low: int, high: int) -> Callable[[str], int]:
+    """An argparse ``type=`` for a count option (points, descents, steps, ...): a whole
+    number in [low, high], written ``2000000`` or ``2e6``. A refusal is argparse's one line
+    ``argument --points: expected ...`` and exit code 2, before anything is built, so a count
+    that would run for days or fill the disk is never started."""
+
+    def count(text: str) -> int:
+        try:
+            v = float(text)
+        except ValueError:
+            v = math.nan
+        if not (math.isfinite(v) and v == int(v) and low <= v <= high):
+            raise argparse.ArgumentTypeError(
+                f"expected a whole number in [{low:g}, {high:g}], got {text!r}"
+            )
+        return int(v)
+
+    return count
 
 
 def make_folder(path: str | Path) -> Path:

@@ -83,6 +83,7 @@ def _run(func: Callable[[Any], int], args: Any) -> int:
         return code
     except KeyboardInterrupt as e:
         how = f" ({e.args[0]})" if isinstance(e, Interrupted) and e.args else ""
+        end_progress_lines()
         print(f"skeleton: interrupted{how}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except ImportError as e:
@@ -114,8 +115,21 @@ def _run(func: Callable[[Any], int], args: Any) -> int:
         return EXIT_BAD_INPUT
 
 
+def end_progress_lines() -> None:
+    """Close the progress bars still open on stderr, so that a message starts its own line
+    (``read x.las: 0.00 pts [00:00]skeleton: error: ...`` was one line)."""
+    tqdm_module = sys.modules.get("tqdm")
+    bars = getattr(getattr(tqdm_module, "tqdm", None), "_instances", None)
+    for bar in list(bars or ()):
+        try:
+            bar.close()
+        except Exception:  # noqa: BLE001, S110 - a bar that cannot close leaves its line only
+            pass
+
+
 def report_error(msg: str, kind: str, as_json: bool) -> None:
     """Print the error line on stderr (and as one JSON object on stdout with --json)."""
+    end_progress_lines()
     if as_json:
         print(json.dumps({"error": msg, "type": kind}))
     print(f"skeleton: error: {msg}", file=sys.stderr)

@@ -463,8 +463,14 @@ def run_scene(
     coach: Callable[[dict[str, np.ndarray]], dict[str, Any]] | None = None,
     force: bool = False,
     observer: Callable[[RunSession], None] | None = None,
+    step_of_more: bool = False,
 ) -> dict[str, Any]:
     """Run a scene headless to its end; return the result dictionary (also in the log).
+
+    step_of_more : the run is one step of a larger command (compare's two backends, the
+    example descents, the section practice's start states): a stop signal ends that command
+    too (:class:`~skeleton_exudyn.core.signals.Interrupted` raised once this run's log is
+    closed), instead of returning an interrupted result the command would carry on past.
 
     observer : called with the session at the start and after every step (live telemetry);
     an object with ``stats()`` adds its keys to the result.
@@ -523,6 +529,8 @@ def run_scene(
                     **(observer.stats() if hasattr(observer, "stats") else {}),
                 }
             )
+    if step_of_more and result.get("stop_reason") == "interrupted":
+        raise signals.interrupted() or KeyboardInterrupt()
     return result
 
 

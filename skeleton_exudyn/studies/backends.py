@@ -54,6 +54,8 @@ def run_backends(
         if track is None:
             track = load_scene_track(scene, progress=progress)
         path = out / f"{base.name}_{backend}.npz"
-        result = run_scene(scene, out=path, progress=progress, track=track, force=force)
+        result = run_scene(
+            scene, out=path, progress=progress, track=track, force=force, step_of_more=True
+        )
         logs.append(Path(result["log"]))
     return BackendRuns(base.name, out, BACKENDS, tuple(logs), track)

@@ -171,7 +171,7 @@ def simulate_descents_of(
             }
             scene = scene_with_overrides(base, ov)
             out = Path(tmp) / f"d{k}.npz"
-            run_scene(scene, out=out, progress=progress, track=track)
+            run_scene(scene, out=out, progress=progress, track=track, step_of_more=True)
             log = read_runlog(out)
             logs.append(
                 {key: np.asarray(log[key]) for key in ("t", "pos", "quat", "vel", "s", "u")}

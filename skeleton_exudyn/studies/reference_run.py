@@ -51,7 +51,7 @@ def reference_log(scene: Any, track: Any, *, progress: bool = False) -> RunLog:
     auto = replace(scene, inputs=replace(scene.inputs, mode="autopilot"))
     tmp = temp_name(path, "part.npz")  # a fresh name the writer claims exclusively
     try:
-        run_scene(auto, out=tmp, progress=progress, track=track)
+        run_scene(auto, out=tmp, progress=progress, track=track, step_of_more=True)
         commit(tmp, path, replace=True)  # the program's own cache entry
     finally:
         tmp.unlink(missing_ok=True)

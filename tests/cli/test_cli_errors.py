@@ -84,3 +84,25 @@ def test_output_whose_reader_went_away_is_one_line_and_exit_2(argv, tmp_path) ->
     assert proc.stderr.strip().splitlines() == [
         "skeleton: error: <stdout>: closed by its reader, output cut short"
     ]
+
+
+def test_an_error_line_starts_after_an_open_progress_bar(capsys) -> None:
+    import io
+
+    from tqdm import tqdm
+
+    from skeleton_exudyn.cli.errors import run_command
+
+    err = io.StringIO()
+
+    def command(args):
+        bar = tqdm(total=None, desc="read x.las", unit=" pts", file=err)
+        bar.update(3)
+        raise ValueError("x.las: field '(file)': expected a LAS file")
+
+    class Args:
+        json = False
+
+    assert run_command(command, Args()) == 2
+    assert err.getvalue().endswith("\n")  # the bar's line was ended before the message
+    assert capsys.readouterr().err.startswith("skeleton: error: x.las")

@@ -34,7 +34,8 @@ def iter_chunks(path: str | Path, chunk: int = CHUNK) -> Iterator[np.ndarray]:
             with laspy.open(path) as r:
                 for pts in r.chunk_iterator(chunk):
                     yield np.column_stack([pts.x, pts.y, pts.z]).astype(float)
-        except laspy.errors.LaspyException as e:
+        except (laspy.errors.LaspyException, ValueError, EOFError, IndexError) as e:
+            # a cut or garbled file comes out of laspy's NumPy reads as a bare ValueError
             raise TrackSpecError(fname, "(file)", "a LAS/LAZ file laspy can read", str(e)) from None
     elif suffix == ".ply":
         import trimesh

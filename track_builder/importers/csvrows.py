@@ -21,7 +21,7 @@ def csv_rows(
     path = Path(path)
     raw = read_input_bytes(path, what, max_bytes, TrackSpecError)
     try:
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8-sig")  # a spreadsheet's byte-order mark is not a column
     except UnicodeDecodeError as e:
         raise TrackSpecError(
             path.name, "(file)", f"UTF-8 text ({what})", f"undecodable byte at position {e.start}"
