@@ -48,8 +48,14 @@ def parse_address(text: str, default_host: str = "0.0.0.0") -> tuple[str, int]:
     except ValueError:
         raise ValueError(f"expected PORT or HOST:PORT, got {text!r}") from None
     if not 0 < p < 65536:
-        raise ValueError(f"port must be in 1..65535, got {p}")
-    return host or default_host, p
+        raise ValueError(f"{text}: expected a port in 1..65535, got {p}")
+    host = host or default_host
+    try:  # resolved once: a name that does not resolve is bad input, not a lookup per datagram
+        socket.getaddrinfo(host, p, socket.AF_INET, socket.SOCK_DGRAM)
+    except (OSError, UnicodeError) as e:
+        why = getattr(e, "strerror", None) or str(e)
+        raise ValueError(f"{text}: cannot resolve the host {host!r} ({why})") from None
+    return host, p
 
 
 class _DatagramReceiver:
