@@ -3,9 +3,23 @@ and dispatch."""
 
 from __future__ import annotations
 
+import argparse
+
 from track_builder.commands import cmd_build, cmd_export, cmd_info
 from track_builder.files import count_arg
 from track_builder.importers.commands import cmd_example, cmd_import
+
+
+def seed_arg(text: str) -> int:
+    """An argparse ``type=`` for a noise seed: a whole number >= 0, exactly as written (NumPy's
+    refusal of ``-1`` named no option)."""
+    try:
+        seed = int(text)
+    except ValueError:
+        seed = -1
+    if seed < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}")
+    return seed
 
 
 def add_track_parser(sub) -> None:
@@ -87,7 +101,9 @@ def add_track_parser(sub) -> None:
         default="ply",
         help="point-cloud file format (default ply)",
     )
-    x.add_argument("--seed", type=int, default=0, help="seed of the sampling noise (default 0)")
+    x.add_argument(
+        "--seed", type=seed_arg, default=0, help="seed of the sampling noise (default 0)"
+    )
     x.add_argument("--force", action="store_true", help="replace an existing data file")
     x.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     x.set_defaults(func=cmd_example)

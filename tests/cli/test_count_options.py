@@ -22,7 +22,15 @@ def test_a_count_is_a_whole_number_within_its_bounds() -> None:
 
 
 @pytest.mark.parametrize(
-    "option", [["--points", "-5"], ["--points", "0"], ["--descents", "100000"], ["--descents", "0"]]
+    "option",
+    [
+        ["--points", "-5"],
+        ["--points", "0"],
+        ["--descents", "100000"],
+        ["--descents", "0"],
+        ["--seed", "-1"],
+        ["--seed", "x"],
+    ],
 )
 def test_track_example_refuses_a_bad_count_before_it_starts(tmp_path, capsys, option) -> None:
     out = tmp_path / "ex"
@@ -32,5 +40,21 @@ def test_track_example_refuses_a_bad_count_before_it_starts(tmp_path, capsys, op
         )
     assert e.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
-    assert f"argument {option[0]}: expected a whole number" in err
+    assert f"argument {option[0]}: expected a whole number" in err, err
     assert not out.exists()
+
+
+def test_a_seed_is_kept_exactly_as_written() -> None:
+    args = build_parser().parse_args(
+        [
+            "track",
+            "example",
+            "straight_incline",
+            "alignment",
+            "--out",
+            "x",
+            "--seed",
+            "12345678901234567891",
+        ]
+    )
+    assert args.seed == 12345678901234567891
