@@ -117,7 +117,7 @@ def test_sigterm_during_report_leaves_no_staging_folder(tmp_path: Path) -> None:
     # the report's staging folder is a hidden name beside --out (track_builder.files.temp_name)
     _when(lambda: stage.is_dir() and any(p.name.startswith(".") for p in stage.iterdir()), proc)
     _stopped(proc)
-    assert list(stage.iterdir()) == []
+    assert not stage.exists()  # the staging folder gone, and the folder the report made for it
 
 
 @pytest.mark.slow  # a cluster start on a loaded 2-core machine takes half a minute
