@@ -38,7 +38,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from skeleton_exudyn.core.params import G
-from track_builder.files import Staging, check_target
+from track_builder.files import Staging, check_target, make_folder
 
 
 @dataclass(frozen=True)
@@ -171,7 +171,7 @@ def simulate_descents_of(
             }
             scene = scene_with_overrides(base, ov)
             out = Path(tmp) / f"d{k}.npz"
-            run_scene(scene, out=out, progress=progress, track=track)
+            run_scene(scene, out=out, progress=progress, track=track, step_of_more=True)
             log = read_runlog(out)
             logs.append(
                 {key: np.asarray(log[key]) for key in ("t", "pos", "quat", "vel", "s", "u")}
@@ -198,7 +198,7 @@ def write_descents(
     tpath = out / f"{prefix}_timing.csv"
     for p in (*paths, tpath):
         check_target(p, force=force, what="descent data")
-    out.mkdir(parents=True, exist_ok=True)
+    make_folder(out)
     with Staging(force=force) as stage:
         rows = []
         for nm, p, arr in zip(names, paths, logs, strict=True):
