@@ -2,7 +2,7 @@
 
     python -m skeleton_exudyn.envs.bench [--scene NAME] [--steps N] [--rounds R] [--procs 1 2]
         [--control-period S] [--duration S] [--context fork|spawn|forkserver]
-        [--per-process K] [--json]
+        [--per-process K] [--pin] [--split] [--json]
 
 All environments are made first (one alone, one AsyncVectorEnv with shared-memory
 observations per ``--procs`` entry), reset with seeds and warmed up (compiled kernels, process
@@ -27,6 +27,20 @@ allows when N cores are free for the bench (the hand-over's CPU counted, its lat
 ``--per-process K`` also times :class:`skeleton_exudyn.envs.grouped.GroupedVectorEnv` with K
 environments in each of the ``--procs`` processes (``grouped_PxK``; its steps/s count all
 P x K environments, against the one env alone as the others).
+
+``independent_N`` is the ceiling of any vector env on this machine: N processes that each step
+their own env (made the same way) for a round's steps with no hand-over between steps (one
+message per round to start them, one back). ``ratio_independent_N`` against the one env shows
+what running N envs at once costs by itself (cores shared with the scheduler's other work,
+caches, the host's sharing of the virtual cores); the gap from it down to ``ratio_N`` is
+AsyncVectorEnv's hand-over. ``switches_per_step`` gives the voluntary and involuntary context
+switches per env step of the main process and of the workers together (from ``/proc``), and
+``worker_threads`` the threads of each worker process. ``--pin`` pins worker i of each vector
+env (and independent process i) to core i mod the core count (``os.sched_setaffinity``; the
+main process is left free). ``--split`` wraps each env in :class:`StepClock` (two clock reads
+per step) and adds ``in_step_cpu_ms``: the CPU per env step inside ``env.step`` of the single env,
+of the AsyncVectorEnv workers and of the independent processes (the rest of
+``cpu_ms_per_step`` is the hand-over); GroupedVectorEnv has no ``call`` and is left out of it.
 """
 
 from __future__ import annotations
@@ -47,11 +61,35 @@ from skeleton_exudyn.envs.descent import CONTROL_PERIOD
 ENV_ID = "skeleton_exudyn.envs:Skeleton-ParkCity-v0"
 
 
-def make_env(scene: str, control_period: float | None, duration: float | None):
-    """The registered env of ``scene`` through ``gymnasium.make`` (as a user makes it)."""
+def make_env(scene: str, control_period: float | None, duration: float | None, clock: bool = False):
+    """The registered env of ``scene`` through ``gymnasium.make`` (as a user makes it);
+    ``clock``: wrapped in :class:`StepClock`."""
     import gymnasium as gym
 
-    return gym.make(ENV_ID, scene=scene, control_period=control_period, duration=duration)
+    env = gym.make(ENV_ID, scene=scene, control_period=control_period, duration=duration)
+    return StepClock(env) if clock else env
+
+
+def _step_clock_class():
+    import gymnasium as gym
+
+    class StepClock(gym.Wrapper):
+        """Sums the CPU time (this thread's, s) spent inside the wrapped env's ``step``."""
+
+        def __init__(self, env) -> None:
+            super().__init__(env)
+            self.step_cpu = 0.0
+
+        def step(self, action):
+            t0 = time.thread_time()
+            out = self.env.step(action)
+            self.step_cpu += time.thread_time() - t0
+            return out
+
+    return StepClock
+
+
+StepClock = _step_clock_class()
 
 
 def cpu_seconds(pids: list[int]) -> tuple[float, float | None]:
@@ -67,6 +105,30 @@ def cpu_seconds(pids: list[int]) -> tuple[float, float | None]:
             return own, None
         total += (int(fields[11]) + int(fields[12])) / tick  # utime, stime
     return own, total
+
+
+def proc_status(pid: int) -> tuple[int, int, int] | None:
+    """(voluntary, involuntary context switches, threads) of process ``pid`` (Linux ``/proc``;
+    None where it cannot be read)."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            st = dict(line.split(":", 1) for line in f if ":" in line)
+        return (
+            int(st["voluntary_ctxt_switches"]),
+            int(st["nonvoluntary_ctxt_switches"]),
+            int(st["Threads"]),
+        )
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def pin(pids: list[int]) -> None:
+    """Pin process i of ``pids`` to core i mod the core count (Linux; ignored elsewhere)."""
+    if not hasattr(os, "sched_setaffinity"):
+        return
+    cores = sorted(os.sched_getaffinity(0))
+    for i, pid in enumerate(pids):
+        os.sched_setaffinity(pid, {cores[i % len(cores)]})
 
 
 class Single:
@@ -89,6 +151,10 @@ class Single:
             if term or trunc:
                 env.reset()
         return steps / (time.perf_counter() - t0)
+
+    def step_cpu(self) -> list[float] | None:
+        """CPU s spent inside ``step`` so far (a StepClock env), else None."""
+        return [self.env.step_cpu] if isinstance(self.env, StepClock) else None
 
     def close(self) -> None:
         self.env.close()
@@ -114,8 +180,83 @@ class Vector:
             env.step(a)
         return self.n * steps / (time.perf_counter() - t0)
 
+    def step_cpu(self) -> list[float] | None:
+        """CPU s each worker's env spent inside ``step`` so far (StepClock envs), else None."""
+        try:
+            return [float(x) for x in self.env.call("step_cpu")]
+        except (AttributeError, TypeError):
+            return None
+
     def close(self) -> None:
         self.env.close()
+
+
+def _independent_worker(conn, make) -> None:
+    """Step one env per request: ("run", steps) -> (wall s, CPU s); None ends."""
+    env = make()
+    env.reset(seed=0)
+    action = np.zeros(2, dtype=np.float32)
+    try:
+        while (msg := conn.recv()) is not None:
+            if msg[0] == "step_cpu":
+                conn.send(env.step_cpu if isinstance(env, StepClock) else None)
+                continue
+            t0, c0 = time.perf_counter(), time.process_time()
+            for _ in range(msg[1]):
+                _, _, term, trunc, _ = env.step(action)
+                if term or trunc:
+                    env.reset()
+            conn.send((time.perf_counter() - t0, time.process_time() - c0))
+    finally:
+        env.close()
+        conn.close()
+
+
+class Independent:
+    """``n`` processes that each step their own env, with one message per round (no
+    per-step hand-over): the most any vector env of ``n`` processes could give here."""
+
+    def __init__(self, make, n: int, context: str | None = None) -> None:
+        import multiprocessing as mp
+
+        ctx = mp.get_context(context)
+        self.n = n
+        self.conns, self.procs = [], []
+        for _ in range(n):
+            parent, child = ctx.Pipe()
+            proc = ctx.Process(target=_independent_worker, args=(child, make), daemon=True)
+            proc.start()
+            child.close()
+            self.conns.append(parent)
+            self.procs.append(proc)
+        self.pids = [p.pid for p in self.procs]
+
+    def run(self, steps: int) -> float:
+        """Time ``steps`` steps in every process at once; returns the steps/s of all together."""
+        t0 = time.perf_counter()
+        for c in self.conns:
+            c.send(("run", steps))
+        for c in self.conns:
+            c.recv()
+        return self.n * steps / (time.perf_counter() - t0)
+
+    def step_cpu(self) -> list[float] | None:
+        """CPU s each process's env spent inside ``step`` so far (StepClock envs), else None."""
+        for c in self.conns:
+            c.send(("step_cpu",))
+        got = [c.recv() for c in self.conns]
+        return None if None in got else got
+
+    def close(self) -> None:
+        for c in self.conns:
+            try:
+                c.send(None)
+            except OSError:
+                pass
+        for p in self.procs:
+            p.join(timeout=10)
+            if p.is_alive():
+                p.terminate()
 
 
 class Grouped(Vector):
@@ -131,6 +272,10 @@ class Grouped(Vector):
         self.env.reset(seed=0)
         self.action = np.zeros((self.n, 2), dtype=np.float32)
 
+    def step_cpu(self) -> None:
+        """Not available: GroupedVectorEnv has no ``call``."""
+        return None
+
 
 def measure(
     scene: str,
@@ -142,20 +287,32 @@ def measure(
     warm: int = 25,
     context: str | None = None,
     per_process: int = 0,
+    pin_workers: bool = False,
+    split: bool = False,
 ) -> dict[str, Any]:
     """Median steps/s (and vector/single ratios) over ``rounds`` interleaved rounds;
     ``context``: the vector env workers' start method (None: Python's default);
     ``per_process`` > 0 adds a GroupedVectorEnv of that many envs per process per entry of
-    ``procs`` (keys ``grouped_{procs}x{per_process}``)."""
-    make = partial(make_env, scene, control_period, duration)
+    ``procs`` (keys ``grouped_{procs}x{per_process}``); every entry of ``procs`` > 1 adds
+    that many independent processes (``independent_N``); ``pin_workers``: pin each runner's
+    worker i to core i; ``split``: StepClock envs and ``in_step_cpu_ms``."""
+    make = partial(make_env, scene, control_period, duration, split)
     out: dict[str, Any] = {"scene": scene, "cores": os.cpu_count(), "context": context}
     out["uptime_before"] = [round(x, 2) for x in os.getloadavg()]
-    runners: dict[str, Single | Vector] = {"single": Single(make)}
+    out["pinned"] = pin_workers
+    runners: dict[str, Single | Vector | Independent] = {"single": Single(make)}
     repeat = runners["single"].env.unwrapped.repeat
     for n in procs:
         runners[f"vector_{n}"] = Vector(make, n, context)
     for n in procs if per_process > 0 else []:
         runners[f"grouped_{n}x{per_process}"] = Grouped(make, n, per_process, context)
+    for n in sorted({n for n in procs if n > 1}):
+        runners[f"independent_{n}"] = Independent(make, n, context)
+    if pin_workers:
+        for r in runners.values():
+            pin(r.pids)
+    switches: dict[str, list[float] | None] = {}
+    in_step: dict[str, float | None] = dict.fromkeys(runners, 0.0)
     try:
         for r in runners.values():
             r.run(warm)
@@ -164,15 +321,25 @@ def measure(
         main = dict.fromkeys(runners, 0.0)
         for _ in range(rounds):
             for k, r in runners.items():
+                i0 = r.step_cpu() if split else None
+                s0 = [proc_status(pid) for pid in [os.getpid(), *r.pids]]
                 m0, c0 = cpu_seconds(r.pids)
                 rates[k].append(r.run(steps))
                 m1, c1 = cpu_seconds(r.pids)
+                s1 = [proc_status(pid) for pid in [os.getpid(), *r.pids]]
+                i1 = r.step_cpu() if split else None
+                if i0 is None or i1 is None or in_step[k] is None:
+                    in_step[k] = None
+                else:
+                    in_step[k] += (sum(i1) - sum(i0)) / (r.n * steps * rounds)
                 per = r.n * steps * rounds  # env steps of all the rounds
                 main[k] += (m1 - m0) / per
                 if cpu[k] is None or c0 is None or c1 is None:
                     cpu[k] = None
                 else:
                     cpu[k] += (c1 - c0) / per
+                switches[k] = _add_switches(switches.get(k, [0.0] * 4), s0, s1, per)
+        threads = {k: [st[2] for st in map(proc_status, r.pids) if st] for k, r in runners.items()}
     finally:
         for r in runners.values():
             r.close()
@@ -196,8 +363,29 @@ def measure(
         name, procs_k = k.removeprefix("vector_"), int(k.split("_")[1].split("x")[0])
         c1, cn = cpu["single"], cpu[k]
         out[f"cpu_bound_{name}"] = round(procs_k * c1 / cn, 3) if c1 and cn else None
+    out["switches_per_step"] = {
+        k: None
+        if v is None
+        else {"main": [round(x, 2) for x in v[:2]], "workers": [round(x, 2) for x in v[2:]]}
+        for k, v in switches.items()
+    }
+    out["worker_threads"] = {k: v for k, v in threads.items() if v}
+    if split:
+        out["in_step_cpu_ms"] = {
+            k: None if v is None else round(1e3 * v, 3) for k, v in in_step.items()
+        }
     out["uptime_after"] = [round(x, 2) for x in os.getloadavg()]
     return out
+
+
+def _add_switches(acc, s0, s1, per: int) -> list[float] | None:
+    """``acc`` + the context switches between the /proc readings ``s0`` and ``s1`` (the main
+    process first, then the workers) per env step: [main vol, main invol, workers' vol, invol]."""
+    if acc is None or any(s is None for s in (*s0, *s1)):
+        return None
+    d = [(b[0] - a[0], b[1] - a[1]) for a, b in zip(s0, s1, strict=True)]
+    workers = (sum(x[0] for x in d[1:]), sum(x[1] for x in d[1:]))
+    return [a + x / per for a, x in zip(acc, (*d[0], *workers), strict=True)]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -225,6 +413,12 @@ def main(argv: list[str] | None = None) -> int:
         default=0,
         help="also time GroupedVectorEnv with this many envs in each of --procs processes",
     )
+    p.add_argument(
+        "--pin", action="store_true", help="pin worker i of each vector env to core i mod cores"
+    )
+    p.add_argument(
+        "--split", action="store_true", help="also the CPU inside env.step (StepClock envs)"
+    )
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = p.parse_args(argv)
     if args.steps < 1 or args.rounds < 1 or any(n < 1 for n in args.procs):
@@ -242,6 +436,8 @@ def main(argv: list[str] | None = None) -> int:
             args.duration,
             context=args.context,
             per_process=args.per_process,
+            pin_workers=args.pin,
+            split=args.split,
         )
     except ValueError as e:
         p.error(str(e))
