@@ -2,7 +2,7 @@
 
     python -m skeleton_exudyn.envs.bench [--scene NAME] [--steps N] [--rounds R] [--procs 1 2]
         [--control-period S] [--duration S] [--context fork|spawn|forkserver]
-        [--per-process K] [--pin] [--split] [--json]
+        [--per-process K] [--pin] [--split] [--spin-us US] [--json]
 
 All environments are made first (one alone, one AsyncVectorEnv with shared-memory
 observations per ``--procs`` entry), reset with seeds and warmed up (compiled kernels, process
@@ -41,6 +41,9 @@ main process is left free). ``--split`` wraps each env in :class:`StepClock` (tw
 per step) and adds ``in_step_cpu_ms``: the CPU per env step inside ``env.step`` of the single env,
 of the AsyncVectorEnv workers and of the independent processes (the rest of
 ``cpu_ms_per_step`` is the hand-over); GroupedVectorEnv has no ``call`` and is left out of it.
+``--spin-us US`` also times AsyncVectorEnv with
+:func:`skeleton_exudyn.envs.handover.polling_worker` (``polling_N``: the workers poll for up to
+US microseconds for their next command before they sleep).
 """
 
 from __future__ import annotations
@@ -163,11 +166,14 @@ class Single:
 class Vector:
     """``n`` environments in AsyncVectorEnv worker processes (shared-memory observations)."""
 
-    def __init__(self, make, n: int, context: str | None = None) -> None:
+    def __init__(self, make, n: int, context: str | None = None, spin_us: float = 0.0) -> None:
         from gymnasium.vector import AsyncVectorEnv
 
+        from skeleton_exudyn.envs.handover import polling_worker
+
         self.n = n
-        self.env = AsyncVectorEnv([make] * n, shared_memory=True, context=context)
+        worker = polling_worker(spin_us) if spin_us > 0 else None
+        self.env = AsyncVectorEnv([make] * n, shared_memory=True, context=context, worker=worker)
         self.pids = [p.pid for p in self.env.processes]
         self.env.reset(seed=list(range(n)))
         self.action = np.zeros((n, 2), dtype=np.float32)
@@ -289,21 +295,25 @@ def measure(
     per_process: int = 0,
     pin_workers: bool = False,
     split: bool = False,
+    spin_us: float = 0.0,
 ) -> dict[str, Any]:
     """Median steps/s (and vector/single ratios) over ``rounds`` interleaved rounds;
     ``context``: the vector env workers' start method (None: Python's default);
     ``per_process`` > 0 adds a GroupedVectorEnv of that many envs per process per entry of
     ``procs`` (keys ``grouped_{procs}x{per_process}``); every entry of ``procs`` > 1 adds
     that many independent processes (``independent_N``); ``pin_workers``: pin each runner's
-    worker i to core i; ``split``: StepClock envs and ``in_step_cpu_ms``."""
+    worker i to core i; ``split``: StepClock envs and ``in_step_cpu_ms``; ``spin_us`` > 0 adds
+    AsyncVectorEnvs with the polling worker (``polling_N``)."""
     make = partial(make_env, scene, control_period, duration, split)
     out: dict[str, Any] = {"scene": scene, "cores": os.cpu_count(), "context": context}
     out["uptime_before"] = [round(x, 2) for x in os.getloadavg()]
-    out["pinned"] = pin_workers
+    out["pinned"], out["spin_us"] = pin_workers, spin_us
     runners: dict[str, Single | Vector | Independent] = {"single": Single(make)}
     repeat = runners["single"].env.unwrapped.repeat
     for n in procs:
         runners[f"vector_{n}"] = Vector(make, n, context)
+    for n in procs if spin_us > 0 else []:
+        runners[f"polling_{n}"] = Vector(make, n, context, spin_us)
     for n in procs if per_process > 0 else []:
         runners[f"grouped_{n}x{per_process}"] = Grouped(make, n, per_process, context)
     for n in sorted({n for n in procs if n > 1}):
@@ -419,12 +429,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--split", action="store_true", help="also the CPU inside env.step (StepClock envs)"
     )
+    p.add_argument(
+        "--spin-us",
+        type=float,
+        default=0.0,
+        help="also time AsyncVectorEnv with workers that poll this many us before sleeping",
+    )
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = p.parse_args(argv)
     if args.steps < 1 or args.rounds < 1 or any(n < 1 for n in args.procs):
         p.error("--steps, --rounds and --procs must be >= 1")
     if args.per_process < 0:
         p.error("--per-process must be >= 0")
+    if not 0 <= args.spin_us < float("inf"):
+        p.error("--spin-us must be >= 0")
     cp = args.control_period if args.control_period > 0 else None
     try:
         out = measure(
@@ -438,6 +456,7 @@ def main(argv: list[str] | None = None) -> int:
             per_process=args.per_process,
             pin_workers=args.pin,
             split=args.split,
+            spin_us=args.spin_us,
         )
     except ValueError as e:
         p.error(str(e))

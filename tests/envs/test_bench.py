@@ -13,10 +13,18 @@ from tests.conftest import SCENES
 def test_bench_measures_every_runner_and_the_independent_ceiling() -> None:
     scene = str(SCENES / "banked_curve.toml")
     out = bench.measure(
-        scene, steps=3, rounds=1, procs=[2], duration=0.2, warm=1, pin_workers=True, split=True
+        scene,
+        steps=3,
+        rounds=1,
+        procs=[2],
+        duration=0.2,
+        warm=1,
+        pin_workers=True,
+        split=True,
+        spin_us=100,
     )
     assert out["pinned"] is True and out["physics_steps"] == 4
-    for k in ("single", "vector_2", "independent_2"):
+    for k in ("single", "vector_2", "polling_2", "independent_2"):
         assert out[k] > 0 and out["physics_steps_per_s"][k] == round(out[k] * 4)
     assert set(out["ratio_independent_2_rounds"]) and out["ratio_independent_2"] > 0
     sw = out["switches_per_step"]
