@@ -10,24 +10,8 @@ import pytest
 from gymnasium.vector import SyncVectorEnv
 
 from skeleton_exudyn.envs.grouped import GroupedVectorEnv
-from tests.conftest import SCENES
-
-
-def _make(duration: float) -> gym.Env:
-    return gym.make(
-        "skeleton_exudyn.envs:Skeleton-BankedCurve-v0",
-        scene=str(SCENES / "banked_curve.toml"),
-        duration=duration,
-    )
-
-
-def _roll(venv, actions) -> list:
-    obs, info = venv.reset(seed=11)
-    out = [(obs, info["t"])]
-    for a in actions:
-        obs, r, term, trunc, info = venv.step(a)
-        out.append((obs, r, term, trunc, info.get("t"), info.get("stop_reason")))
-    return out
+from tests.envs.vector_cases import make_banked as _make
+from tests.envs.vector_cases import roll
 
 
 def test_grouped_steps_are_the_sync_vector_envs_bitwise() -> None:
@@ -36,13 +20,10 @@ def test_grouped_steps_are_the_sync_vector_envs_bitwise() -> None:
     fns = [partial(_make, 0.2)] * 3
     actions = np.random.default_rng(5).uniform(-1, 1, size=(8, 3, 2)).astype(np.float32)
     grouped = GroupedVectorEnv(fns, processes=2)
-    try:
-        assert grouped.num_envs == 3 and grouped.observation_space.shape == (3, 14)
-        assert [sl.stop - sl.start for sl in grouped._slices] == [2, 1]
-        got = _roll(grouped, actions)
-    finally:
-        grouped.close()
-    want = _roll(SyncVectorEnv(fns), actions)
+    assert grouped.num_envs == 3 and grouped.observation_space.shape == (3, 14)
+    assert [sl.stop - sl.start for sl in grouped._slices] == [2, 1]
+    got = roll(grouped, actions, seed=11)  # closes it
+    want = roll(SyncVectorEnv(fns), actions, seed=11)
     assert any(row[3].all() for row in want[1:])  # the truncation is in the run
     for g, w in zip(got, want, strict=True):
         assert len(g) == len(w)

@@ -7,41 +7,20 @@ import threading
 import time
 from functools import partial
 
-import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AsyncVectorEnv
 
 from skeleton_exudyn.envs.handover import PollingPipe, polling_worker
-from tests.conftest import SCENES
-
-
-def _make(duration: float) -> gym.Env:
-    return gym.make(
-        "skeleton_exudyn.envs:Skeleton-BankedCurve-v0",
-        scene=str(SCENES / "banked_curve.toml"),
-        duration=duration,
-    )
-
-
-def _roll(venv, actions) -> list:
-    try:
-        obs, info = venv.reset(seed=3)
-        out = [(obs, info["t"])]
-        for a in actions:
-            obs, r, term, trunc, info = venv.step(a)
-            out.append((obs, r, term, trunc, info.get("t"), info.get("stop_reason")))
-        return out
-    finally:
-        venv.close()
+from tests.envs.vector_cases import make_banked, roll
 
 
 def test_polling_worker_gives_the_default_workers_batches_bitwise() -> None:
     # episodes of 0.2 s = 5 steps: the 7 steps cross a truncation and the next-step autoreset
-    fns = [partial(_make, 0.2)] * 2
+    fns = [partial(make_banked, 0.2)] * 2
     actions = np.random.default_rng(8).uniform(-1, 1, size=(7, 2, 2)).astype(np.float32)
-    got = _roll(AsyncVectorEnv(fns, worker=polling_worker(150)), actions)
-    want = _roll(AsyncVectorEnv(fns), actions)
+    got = roll(AsyncVectorEnv(fns, worker=polling_worker(150)), actions, seed=3)
+    want = roll(AsyncVectorEnv(fns), actions, seed=3)
     assert any(row[3].all() for row in want[1:])
     for g, w in zip(got, want, strict=True):
         for a, b in zip(g, w, strict=True):
