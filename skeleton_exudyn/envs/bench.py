@@ -57,6 +57,7 @@ import time
 from functools import partial
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from skeleton_exudyn.envs.descent import CONTROL_PERIOD
@@ -64,35 +65,28 @@ from skeleton_exudyn.envs.descent import CONTROL_PERIOD
 ENV_ID = "skeleton_exudyn.envs:Skeleton-ParkCity-v0"
 
 
-def make_env(scene: str, control_period: float | None, duration: float | None, clock: bool = False):
+def make_env(
+    scene: str, control_period: float | None, duration: float | None, clock: bool = False
+) -> gym.Env:
     """The registered env of ``scene`` through ``gymnasium.make`` (as a user makes it);
     ``clock``: wrapped in :class:`StepClock`."""
-    import gymnasium as gym
-
     env = gym.make(ENV_ID, scene=scene, control_period=control_period, duration=duration)
     return StepClock(env) if clock else env
 
 
-def _step_clock_class():
-    import gymnasium as gym
+class StepClock(gym.Wrapper):
+    """Sums the CPU time (this thread's, s) spent inside the wrapped env's ``step``."""
 
-    class StepClock(gym.Wrapper):
-        """Sums the CPU time (this thread's, s) spent inside the wrapped env's ``step``."""
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.step_cpu = 0.0
 
-        def __init__(self, env) -> None:
-            super().__init__(env)
-            self.step_cpu = 0.0
-
-        def step(self, action):
-            t0 = time.thread_time()
-            out = self.env.step(action)
-            self.step_cpu += time.thread_time() - t0
-            return out
-
-    return StepClock
-
-
-StepClock = _step_clock_class()
+    def step(self, action):
+        """The wrapped env's step, timed."""
+        t0 = time.thread_time()
+        out = self.env.step(action)
+        self.step_cpu += time.thread_time() - t0
+        return out
 
 
 def cpu_seconds(pids: list[int]) -> tuple[float, float | None]:
