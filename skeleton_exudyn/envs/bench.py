@@ -13,7 +13,9 @@ median over the rounds. An episode that ends is reset (the vector env's own auto
 for the single one). Steps are control periods (``--control-period``, the env's default
 0.04 s); ``physics_steps_per_s`` counts the steps of dt inside them. ``--duration`` (default
 5 s) is the episodes' time limit: with zero action the unsteered sled rides the first curve's
-wall and leaves the track at about 5.5 s, and the crash is not what the rate is wanted for.
+wall and leaves the track (at 4.3 s on the main descent, so before the limit: episodes of about
+107 steps, each ended by a reset of 3-5 ms of CPU, which in a vector env the other workers wait
+for); the crash is not what the rate is wanted for.
 The load average (1, 5, 15 min, as ``uptime``) is printed before and after, as the numbers
 depend on it. ``cpu_ms_per_step`` is the CPU time of all the processes involved (this one and
 the vector env's workers, from ``/proc`` on Linux; None elsewhere) per environment step: on a
