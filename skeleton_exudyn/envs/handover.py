@@ -8,13 +8,13 @@ before it sleeps.
 
 Each ``AsyncVectorEnv`` step sends one message to each worker process and one back. Between
 them a worker waits for the other workers and the main process (typically 0.05-0.3 ms); with
-gymnasium's own worker it sleeps in the pipe's ``read``, and on a virtual machine whose idle
+gymnasium's own worker it sleeps in the pipe's ``read``. On the 2-core virtual machine of this
+project's figures a sleep and its wake-up cost 0.05-0.08 ms of CPU, and an env step right
+after a 100 us sleep cost about 13 % more CPU than one without (cold caches); where idle
 virtual cores halt at once (the ``haltpoll`` cpuidle driver with ``guest_halt_poll_ns`` = 0,
-as measured on the 2-core machine of this project's figures) every such sleep halts the core:
-the next message waits for the host to wake it, and the step after it starts with the caches
-another tenant's work left. ``polling_worker(us)`` polls the pipe for up to ``us``
-microseconds first, giving the core up (``sched_yield``) between polls so that the main
-process, woken on the same core, runs at once; only a longer wait sleeps. The commands, the
+as there) the wake-up also waits for the host. ``polling_worker(us)`` polls the pipe for up
+to ``us`` microseconds first, giving the core up (``sched_yield``) between polls so that the
+main process, woken on the same core, runs at once; only a longer wait sleeps. The commands, the
 environment and the batches are gymnasium's own worker's (it is called with the polling pipe),
 so the results are the same as with the default worker. The cost is CPU: a worker spins for up
 to ``us`` per hand-over, which on a machine shared with other work takes from it.
