@@ -24,6 +24,7 @@ from track_builder.files import forget_made_folders, remove_made_folders
 # what an OS error means for the user, by errno (the rest use the system's text)
 _OS_HINTS = {
     errno.ENOSPC: "no space left on the device",
+    errno.EFBIG: "file too large (the device's or the process's file-size limit)",
     errno.EDQUOT: "disk quota exceeded",
     errno.EROFS: "read-only file system",
     errno.EACCES: "permission denied",
@@ -38,8 +39,21 @@ def os_error_message(e: OSError) -> str:
     """``PATH: what went wrong`` for an OS error (the path, then the cause in words)."""
     hint = _OS_HINTS.get(e.errno or 0) or e.strerror or type(e).__name__
     paths = [p for p in (e.filename, e.filename2) if p is not None]
-    where = " -> ".join(os.fsdecode(p) for p in paths)
+    where = " -> ".join(os.fsdecode(p) for p in paths) or _kernel_cache_where(e)
     return f"{where}: {hint}" if where else hint
+
+
+def _kernel_cache_where(e: OSError) -> str:
+    """The kernel cache's folder when a path-less OS error came from numba's cache writer
+    (its writes raise without a file name), else ''."""
+    tb = e.__traceback__
+    while tb is not None:
+        name = tb.tb_frame.f_code.co_filename.replace(os.sep, "/")
+        if "/numba/" in name and "caching" in name:
+            folder = os.environ.get("NUMBA_CACHE_DIR", "")
+            return f"{folder} (the compiled-kernel cache; SKELETON_CACHE moves it)".lstrip()
+        tb = tb.tb_next
+    return ""
 
 
 def error_message(e: BaseException) -> str | None:

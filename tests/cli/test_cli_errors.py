@@ -106,3 +106,28 @@ def test_an_error_line_starts_after_an_open_progress_bar(capsys) -> None:
     assert run_command(command, Args()) == 2
     assert err.getvalue().endswith("\n")  # the bar's line was ended before the message
     assert capsys.readouterr().err.startswith("skeleton: error: x.las")
+
+
+def _raise_from(filename: str, exc: OSError) -> OSError:
+    """The error as raised by code whose source file is ``filename``."""
+    code = compile("def write():\n    raise exc\n", filename, "exec")
+    scope: dict = {"exc": exc}
+    exec(code, scope)
+    try:
+        scope["write"]()
+    except OSError as e:
+        return e
+    raise AssertionError("not raised")
+
+
+@pytest.mark.parametrize("code", [errno.ENOSPC, errno.EFBIG])
+def test_a_full_disk_under_the_kernel_cache_names_the_cache(code, monkeypatch) -> None:
+    # numba's cache writer raises without a file name; the message names the cache's folder
+    monkeypatch.setenv("NUMBA_CACHE_DIR", "/some/cache/numba/abc")
+    e = _raise_from("/venv/site-packages/numba/core/caching.py", OSError(code, "x"))
+    msg = error_message(e)
+    assert msg.startswith("/some/cache/numba/abc (the compiled-kernel cache")
+    assert ("no space left" if code == errno.ENOSPC else "file too large") in msg
+    # the same error from elsewhere names no folder it cannot know
+    other = _raise_from("/venv/site-packages/other/io.py", OSError(code, "x"))
+    assert "kernel cache" not in error_message(other)
