@@ -51,7 +51,8 @@ def _kernel_cache_where(e: OSError) -> str:
         name = tb.tb_frame.f_code.co_filename.replace(os.sep, "/")
         if "/numba/" in name and "caching" in name:
             folder = os.environ.get("NUMBA_CACHE_DIR", "")
-            return f"{folder} (the compiled-kernel cache; SKELETON_CACHE moves it)".lstrip()
+            moves = "SKELETON_CACHE or NUMBA_CACHE_DIR moves it"
+            return f"{folder} (the compiled-kernel cache; {moves})".lstrip()
         tb = tb.tb_next
     return ""
 
