@@ -282,7 +282,7 @@ class ReferenceStepper(SledStepperBase):
         self.dae.set_inputs(ma, mh)
         t0 = time.perf_counter()
         snap = self._save() if self._refine else None
-        work = None
+        work = contacts = None
         try:
             if snap is not None and self._hold > 0:
                 # within a contact period after a touchdown: the contact's oscillation
@@ -291,17 +291,19 @@ class ReferenceStepper(SledStepperBase):
             else:
                 try:
                     report, _ = self.integrator.step()
-                    event = snap is not None and not np.array_equal(
-                        self._contact_state(), self._contacts
-                    )
+                    if snap is not None:
+                        contacts = self._contact_state()
+                    event = contacts is not None and not np.array_equal(contacts, self._contacts)
                 except SolverFailure:
                     if snap is None:
                         raise
                     event = True
             if event:
                 report, work = self._refined_step(snap, ma, mh)
+                contacts = None  # the refined step's end state, not the plain step's
             if snap is not None:
-                contacts = self._contact_state()
+                if contacts is None:
+                    contacts = self._contact_state()
                 if np.any(contacts & ~self._contacts):  # a touchdown in this step
                     self._hold = self._hold_steps
                 self._contacts = contacts
